@@ -4,7 +4,9 @@
    measured by a listener node: achieved command rate, period jitter
    |period - 50 ms| and sensor-to-command latency (command receipt minus the
    stamp of the newest joint_states frame received before it; one system clock),
-   p50/p99; plus the node's own tick figures from /diagnostics.
+   p50/p99; plus the node's own tick figures from /diagnostics. Run with the
+   ticks phase-locked to the sim's frames (default) and, side by side, with a
+   free-running timer (``sync_to_frames:=false``).
 2. lockstep, real sim node (rotation scene, dx = 100, du = 40): ticks/s through
    the graph and the node's per-frame overhead (last message of a frame in ->
    command out); and the same code path in-process without DDS.
@@ -46,7 +48,7 @@ def node_status(ros, diagnostics) -> dict:
     return latest_status(diagnostics, "/adroit/policy")
 
 
-def bench_realtime(duration_s: float) -> None:
+def bench_realtime(duration_s: float, sync: bool = True) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -56,7 +58,7 @@ def bench_realtime(duration_s: float) -> None:
     procs = [rosgraph.NodeProcess("adroit_sim_node", "sim", domain, params={"timing": "realtime"}),
              rosgraph.NodeProcess("adroit_policy_node", "policy", domain, params={
                  "timing": "realtime", "state_layout": "hand", "episode.ticks": int(duration_s * 20),
-                 "episode.noise_scale": 0.0, "max_sensor_age_s": 0.5})]
+                 "episode.noise_scale": 0.0, "max_sensor_age_s": 0.5, "sync_to_frames": sync})]
     ros = rosgraph.TestNode(domain)
     joint_times: list[tuple[float, int]] = []
     command_times: list[float] = []
@@ -72,19 +74,23 @@ def bench_realtime(duration_s: float) -> None:
         pub.publish(policy.to_msg())
         assert rosgraph.wait_for(lambda: get_param(ros, "policy", names.PARAM_POLICY_VERSION) == 1, 30)
         call(ros, Trigger, names.RESET, Trigger.Request())
-        time.sleep(1.0)
+        time.sleep(1.5)
+        before = node_status(ros, diagnostics)
         joint_times.clear()
         command_times.clear()
         ok, summary = run_episode(ros, timeout=duration_s + 30)
+        time.sleep(1.5)
         status = node_status(ros, diagnostics)
+        for key in ("stale_ticks", "synced_ticks", "fallback_ticks"):
+            status[key] = int(status.get(key, 0)) - int(before.get(key, 0))
     finally:
         ros.close()
         for p in procs:
             p.stop()
-    report_realtime(ok, summary, joint_times, command_times, status)
+    report_realtime(ok, summary, joint_times, command_times, status, sync)
 
 
-def report_realtime(ok, summary, joint_times, command_times, status) -> None:
+def report_realtime(ok, summary, joint_times, command_times, status, sync) -> None:
     t = np.array(command_times)
     periods = np.diff(t)
     stamps = np.array(joint_times)
@@ -93,13 +99,15 @@ def report_realtime(ok, summary, joint_times, command_times, status) -> None:
         i = np.searchsorted(stamps[:, 0], tc) - 1
         if i >= 0:
             latency.append(tc - stamps[i, 1] / 1e9)
-    print(f"realtime episode: ok={ok} ticks={summary['ticks']} fault={summary['fault']}")
+    mode = "ticks phase-locked to frames" if sync else "free-running timer"
+    print(f"realtime episode ({mode}): ok={ok} ticks={summary['ticks']} fault={summary['fault']}")
     print(f"  achieved rate            {(len(t) - 1) / (t[-1] - t[0]):.3f} Hz over {t[-1] - t[0]:.1f} s "
           f"({len(t)} commands)")
     print(f"  period p50 / p99         {pct(periods)}")
     print(f"  jitter |T-50ms| p50/p99  {pct(np.abs(periods - 0.05))}")
     print(f"  sensor-to-command p50/p99 {pct(latency)}  (listener: command receipt - newest frame stamp)")
-    print(f"  stale ticks (no frame for 0.5 s) {status.get('stale_ticks')}")
+    print(f"  over the episode: stale ticks (no frame for 0.5 s) {status['stale_ticks']}, "
+          f"ticks on a frame {status['synced_ticks']}, fallback ticks {status['fallback_ticks']}")
     print(f"  node: tick compute p50/p99 {status.get('compute_p50_ms')} / {status.get('compute_p99_ms')} ms, "
           f"data age at tick p50/p99 {status.get('age_p50_ms')} / {status.get('age_p99_ms')} ms, "
           f"timer period p50/p99 {status.get('period_p50_ms')} / {status.get('period_p99_ms')} ms")
@@ -202,7 +210,8 @@ def main() -> None:
     bench_nn()
     bench_lockstep_inprocess()
     bench_lockstep_graph()
-    bench_realtime(args.realtime_s)
+    bench_realtime(args.realtime_s, sync=True)
+    bench_realtime(args.realtime_s, sync=False)  # side by side: what the phase lock removes
 
 
 if __name__ == "__main__":

@@ -55,6 +55,9 @@ def test_without_sensors_the_node_holds_the_safe_command_and_reports_staleness(g
     assert wait_for(lambda: len(commands) >= 5, 20)
     assert all(np.all(np.array(c.data) == 0.0) for c in commands)
     assert wait_for(lambda: (s := latest_status(diagnostics, NODE)) is not None and int(s["stale_ticks"]) > 0, 10)
+    # No frame ever came: every tick was the schedule's fallback, so the rate held without sensors.
+    assert wait_for(lambda: int(latest_status(diagnostics, NODE)["fallback_ticks"]) >= 5, 10)
+    assert int(latest_status(diagnostics, NODE)["synced_ticks"]) == 0
 
 
 def test_realtime_episode_records_the_commands_it_sent(graph):
@@ -76,6 +79,9 @@ def test_realtime_episode_records_the_commands_it_sent(graph):
         assert wait_for(lambda: len(commands) > first + T + 2, 10)
         np.testing.assert_array_equal(np.array([c.data for c in commands[first:first + T]]), sample.actions)
         assert np.all(np.array(commands[first + T].data) == 0.0)  # back to the safe command
+        assert np.all(np.diff(sample.stamps) > 0)  # each tick computed on a new frame
+        synced = int(latest_status(diagnostics, NODE)["synced_ticks"])
+        assert wait_for(lambda: int(latest_status(diagnostics, NODE)["synced_ticks"]) > synced, 5)  # on frames
     finally:
         sensors.stop()
 

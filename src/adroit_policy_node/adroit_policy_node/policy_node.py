@@ -10,9 +10,13 @@ Timing (parameter ``timing``, DESIGN.md section 4):
   newest complete frame not yet used (normally the sim's frame 0 after the
   learner's ``reset``) and each further complete frame is answered exactly once;
   the final frame x_T is recorded, not answered.
-* ``realtime``: a timer at ``rate_hz`` takes the newest message of each stream.
-  Outside an episode, or when a stream is older than ``max_sensor_age_s``, it
-  sends `SAFE_COMMAND` (stale sensors also end a running episode with a fault).
+* ``realtime``: ticks at ``rate_hz`` on the newest message of each stream.
+  With ``sync_to_frames`` (default) the ticks are phase-locked to the arrival of
+  complete frames (`FrameSyncedSchedule`), so each command is computed on a
+  frame that has just arrived; a fallback check keeps the rate when no frame
+  comes. Without it a free-running timer ticks. Outside an episode, or when a
+  stream is older than ``max_sensor_age_s``, a tick sends `SAFE_COMMAND` (stale
+  sensors also end a running episode with a fault).
 
 Concurrency: `run_episode` is a coroutine that awaits the episode's end, so
 the node never blocks a thread, and a second request during an episode is
@@ -55,11 +59,15 @@ from adroit_policy_node.episode import SAFE_COMMAND, EpisodeConfig, EpisodeRunne
 from adroit_policy_node.frames import FrameAssembler
 from adroit_policy_node.noise import DEFAULT_SIGMA_STEPS
 from adroit_policy_node.policy_files import load_policy
+from adroit_policy_node.schedule import FrameSyncedSchedule
 
 PARAM_NOISE_SIGMA = names.PARAM_EPISODE_NOISE_SIGMA
 PARAM_FRAME_TIMEOUT = "episode.frame_timeout_s"
 PARAM_POLICY_FILE = "policy_file"
 PARAM_DIAGNOSTICS_PERIOD = "diagnostics_period_s"
+PARAM_SYNC_TO_FRAMES = "sync_to_frames"
+CHECKS_PER_PERIOD = 4
+"""Realtime, synced: how often per control period the fallback check runs."""
 FRESH_SEED = -1
 """``episode.noise_seed`` = -1 draws a fresh seed per episode (recorded in the sample's meta)."""
 STATS_WINDOW = 2000
@@ -170,6 +178,7 @@ class PolicyNode(Node):
         self._last_tick_s: float | None = None
         self._stale_now: tuple[str, ...] = ()
         self._episode_index = 0
+        self._schedule: FrameSyncedSchedule | None = None
         self._wire()
         self._load_policy_file()
         self.get_logger().info(
@@ -186,6 +195,9 @@ class PolicyNode(Node):
             read_only=True))
         self.declare_parameter(p.PARAM_STATE_LAYOUT, "hand", _descriptor(
             "state vector: hand (q, qdot, pressure: 88) or hand_object (100)", read_only=True))
+        self.declare_parameter(PARAM_SYNC_TO_FRAMES, True, _descriptor(
+            "realtime: phase-lock the ticks to complete sensor frames (false: free-running timer); "
+            "a driver that does not stamp the streams of one frame alike needs false", read_only=True))
         self.declare_parameter(p.PARAM_MAX_SENSOR_AGE, 0.1, _descriptor(
             "realtime: a stream not received for longer than this (s) is stale", float_range=(0.001, 60.0)))
         self.declare_parameter(p.PARAM_EPISODE_TICKS, 100, _descriptor(
@@ -236,8 +248,13 @@ class PolicyNode(Node):
         if self.timing == names.TIMING_LOCKSTEP:
             self.create_timer(WATCHDOG_PERIOD_S, self._lockstep_watchdog, callback_group=misc_group)
         if self.timing == names.TIMING_REALTIME:
-            rate = self.get_parameter(names.PARAM_RATE_HZ).value
-            self.create_timer(1.0 / rate, self._on_tick, callback_group=MutuallyExclusiveCallbackGroup())
+            period = 1.0 / self.get_parameter(names.PARAM_RATE_HZ).value
+            if self.get_parameter(PARAM_SYNC_TO_FRAMES).value:
+                self._schedule = FrameSyncedSchedule(period)
+                self.create_timer(period / CHECKS_PER_PERIOD, self._on_check,
+                                  callback_group=MutuallyExclusiveCallbackGroup())
+            else:
+                self.create_timer(period, self._on_tick, callback_group=MutuallyExclusiveCallbackGroup())
 
     def _load_policy_file(self) -> None:
         path = self.get_parameter(PARAM_POLICY_FILE).value
@@ -265,8 +282,12 @@ class PolicyNode(Node):
                 except ValueError as err:
                     self._malformed(stream, f"frame assembly: {err}")
                     return
-                if frame is not None and self.timing == names.TIMING_LOCKSTEP:
+                if frame is None:
+                    return
+                if self.timing == names.TIMING_LOCKSTEP:
                     self._on_lockstep_frame(frame, received_s)
+                elif self._schedule is not None and self._schedule.on_frame(received_s):
+                    self._on_tick()
         return callback
 
     def _malformed(self, stream: str, reason: str) -> None:
@@ -296,6 +317,11 @@ class PolicyNode(Node):
                 self._end_episode(episode, fault=f"stalled: no frame for {timeout} s")
 
     # --------------------------------------------------------------- realtime
+    def _on_check(self) -> None:
+        with self._lock:
+            if self._schedule.on_check(time.monotonic()):
+                self._on_tick()
+
     def _on_tick(self) -> None:
         start_s = time.monotonic()
         with self._lock:
@@ -491,6 +517,8 @@ class PolicyNode(Node):
             "last_refusal": c.last_refusal, "faults": str(c.faults), "last_fault": c.last_fault,
             "non_finite_blocked": str(c.non_finite_blocked),
             "partial_frames": str(self._assembler.partial_frames),
+            **({"synced_ticks": str(self._schedule.synced_ticks),
+                "fallback_ticks": str(self._schedule.fallback_ticks)} if self._schedule else {}),
             **{f"malformed.{s}": str(n) for s, n in c.malformed.items()},
             **self._timing_values(),
         }

@@ -188,3 +188,22 @@ def test_a_failing_cholesky_of_the_new_covariance_also_raises_eta(monkeypatch):
     trial = problem.trial(1e-4)
     assert trial.raised and trial.eta > 1e-4
     assert np.max(np.linalg.eigvalsh(trial.controller.cov)) >= 0.05
+
+
+def test_no_admissible_eta_keeps_the_previous_controller_instead_of_failing(monkeypatch):
+    """If every eta up to max_eta leaves Q_uu indefinite, the update returns p_hat itself (KL 0)."""
+    rng = np.random.default_rng(8)
+    dyn, cost = lq_problem(rng)
+    prev = random_controller(rng, *dyn.f.shape, 2)
+
+    def never_pd(self, eta):
+        raise NotPositiveDefinite(3)
+
+    monkeypatch.setattr(traj_opt.DualProblem, "solve", never_pd)
+    config = TrajOptConfig(max_eta=1e4)
+    with pytest.raises(traj_opt.NoFeasibleEta, match="up to eta=10000"):
+        traj_opt.DualProblem(cost, dyn, prev, config).trial(1.0)
+    result = traj_opt.update_trajectory(cost, dyn, prev, 5.0, 1.0, config)
+    assert result.kept_previous and not result.converged
+    assert result.controller is prev and result.kl == 0.0 and result.eta == 1.0
+    assert result.eta_raises > 0

@@ -100,8 +100,14 @@ class LearnerNode(Node):
             f"iteration {done}/{total}: cost {row['cost_mean']:.4g} +/- {row['cost_std']:.3g}, "
             f"kl {row['kl']:.3g}, eta {row['eta']:.3g}, step_mult {row['step_mult']:.3g}, "
             f"{left:.0f} s left")
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=f"{self.get_name()}: progress",
-                                  message=f"iteration {done}/{total}", hardware_id="learner")
+        kept = bool(row.get("kept_previous"))
+        if kept:
+            self.get_logger().warning(f"iteration {done}: no admissible eta for the fitted dynamics; "
+                                      "the previous controller is kept")
+        status = DiagnosticStatus(level=DiagnosticStatus.WARN if kept else DiagnosticStatus.OK,
+                                  name=f"{self.get_name()}: progress",
+                                  message=f"iteration {done}/{total}" + (" (previous controller kept)" if kept else ""),
+                                  hardware_id="learner")
         status.values = [KeyValue(key=k, value=repr(v)) for k, v in values.items()]
         status.values += [KeyValue(key="iterations", value=str(total)),
                           KeyValue(key="time_left_s", value=f"{left:.1f}")]

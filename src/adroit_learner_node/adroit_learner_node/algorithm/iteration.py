@@ -65,7 +65,8 @@ class IterationReport:
         cost_mean / cost_std: total cost over the used samples; term_costs: mean per term.
         kl / epsilon / eta / step_mult: the update's KL, budget, dual variable and multiplier.
         predicted_improvement / actual_improvement: of the previous update (None at first).
-        converged / dual_iterations / eta_raises: of the eta search.
+        converged / dual_iterations / eta_raises / kept_previous: of the eta search
+            (kept_previous: no admissible eta; the controller is unchanged).
         timings: wall times.
     """
 
@@ -85,6 +86,7 @@ class IterationReport:
     converged: bool
     dual_iterations: int
     eta_raises: int
+    kept_previous: bool
     timings: Timings
 
     def to_dict(self) -> dict[str, Any]:
@@ -230,13 +232,13 @@ class TrajectoryLearner:
         mean, std, terms = self._cost_summary(states, actions)
         return IterationReport(self.iteration - 1, len(states), excluded, True, mean, std, terms, result.kl,
                                result.epsilon, result.eta, self.step_mult, predicted, actual, result.converged,
-                               result.dual_iterations, result.eta_raises, timings)
+                               result.dual_iterations, result.eta_raises, result.kept_previous, timings)
 
     def _skipped_report(self, states, actions, excluded, t_start: float) -> IterationReport:
         mean, std, terms = self._cost_summary(states, actions)
         timings = Timings(0.0, 0.0, 0.0, 0.0, time.perf_counter() - t_start)
         return IterationReport(self.iteration, len(states), excluded, False, mean, std, terms, 0.0,
-                               self._epsilon(), self.eta, self.step_mult, None, None, False, 0, 0, timings)
+                               self._epsilon(), self.eta, self.step_mult, None, None, False, 0, 0, False, timings)
 
     def state_dict(self) -> dict[str, np.ndarray]:
         """The learner's state as numpy arrays only (savez with allow_pickle=False)."""

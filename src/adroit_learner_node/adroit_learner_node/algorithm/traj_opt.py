@@ -27,7 +27,12 @@ eta) capped at 10x / 0.1x, as GPS's geometric steps. Converged when
 
 Guards: a Q_uu that is not PD, or a new covariance whose Cholesky fails, raises
 eta by delta, 2 delta, 4 delta, ... (delta = max(eta_raise, eta / 10)) and that eta
-becomes the search's lower bound; nothing is factorised unchecked.
+becomes the search's lower bound; nothing is factorised unchecked. If no eta up to
+max_eta is PD (seen with fitted dynamics whose state transition amplifies by ~20x
+per step: at large eta, V = Q_xx - Q_xu Q_uu^-1 Q_ux is a cancellation of large
+terms, and its rounding error grows by that factor squared per step backwards),
+the update keeps the previous controller (KL 0, ``kept_previous``) rather than
+fail the run; the next iteration's samples give a new fit.
 """
 
 from __future__ import annotations
@@ -90,6 +95,8 @@ class TrajOptResult:
         converged: whether |KL - epsilon| < tol epsilon (or KL < epsilon at the smallest eta).
         dual_iterations: backward/forward passes of the search.
         eta_raises: how often a non-PD Q_uu raised eta.
+        kept_previous: no eta up to max_eta was PD (`NoFeasibleEta`), or only
+            controllers over the budget were: `controller` is the previous one.
     """
 
     controller: LinearGaussianController
@@ -99,6 +106,11 @@ class TrajOptResult:
     converged: bool
     dual_iterations: int
     eta_raises: int
+    kept_previous: bool = False
+
+
+class NoFeasibleEta(ArithmeticError):
+    """No eta up to max_eta makes Q_uu (and the new covariance) positive definite."""
 
 
 class DualProblem:
@@ -127,8 +139,8 @@ class DualProblem:
                 eta, delta, raised = base + delta, 2.0 * delta, True
                 self.raises += 1
                 if eta > self.config.max_eta:
-                    raise RuntimeError(f"Q_uu not positive definite up to eta={self.config.max_eta:g}: the fitted "
-                                       "dynamics or the cost are ill-conditioned") from None
+                    raise NoFeasibleEta(f"Q_uu not positive definite up to eta={self.config.max_eta:g}: the fitted "
+                                        "dynamics or the cost are ill-conditioned") from None
         marg = controller_marginals(self.dyn, ctrl)
         return Trial(eta, ctrl, marg, float(np.sum(kl_per_step(marg, ctrl, self.prev))), raised)
 
@@ -183,7 +195,12 @@ def update_trajectory(cost: QuadraticCost, dyn: LinearDynamics, prev: LinearGaus
     bracket = Bracket(config.min_eta, config.max_eta)
     eta, best = float(np.clip(eta0, config.min_eta, config.max_eta)), None
     for iteration in range(1, config.max_dual_iterations + 1):
-        trial = problem.trial(eta)
+        try:
+            trial = problem.trial(eta)
+        except NoFeasibleEta:
+            if best is not None and best.kl <= (1.0 + config.kl_tolerance) * epsilon:
+                return _result(best, epsilon, False, iteration, problem.raises)
+            return TrajOptResult(prev, eta0, 0.0, epsilon, False, iteration, problem.raises, kept_previous=True)
         best = _better(best, trial, epsilon)
         bracket.admit(trial)
         if _converged(trial, bracket, epsilon, config.kl_tolerance):

@@ -7,7 +7,9 @@
   at SIGINT.
 * Truncated, corrupted and foreign files are refused with a ValueError naming
   the file.
-* Resampling onto the 20 Hz grid is checked on a hand-made stream.
+* Resampling onto the 20 Hz grid is checked on hand-made streams: realtime
+  (inputs by receive order) and lockstep (inputs by frame, whatever the
+  receive order).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from adroit_msgs_py.layout import HAND, HAND_OBJECT
 from adroit_learner_node.demo import topics as demo_topics
 from adroit_learner_node.demo.bag import BagWriter, header_stamp_ns
 from adroit_learner_node.demo.loader import (
+    TIMING_KEY,
     Stream,
     hold_indices,
     load_demonstration,
@@ -246,19 +249,22 @@ def check_demonstration(demo, frames) -> None:
 # --- refusals --------------------------------------------------------------------------------
 
 
-def write_bag(path: Path, frames: list, log_ns: list[dict[str, int]], skip: tuple[str, ...] = ()) -> Path:
-    """A bag written in-process with `BagWriter`: frame k's messages at the receive times log_ns[k]."""
-    writer = BagWriter(path)
+def write_bag(path: Path, frames: list, log_ns: list[dict[str, int]], skip: tuple[str, ...] = (),
+              custom_data: dict[str, str] | None = None, extra: tuple = ()) -> Path:
+    """A bag written in-process with `BagWriter`: frame k's messages at the receive times log_ns[k].
+
+    `extra`: further (receive time, topic name, message) to write; every message goes in receive order.
+    """
+    writer = BagWriter(path, custom_data=custom_data)
     for t in DEMO_TOPICS:
         if t.name not in skip:
             writer.add_topic(resolve(NS, t.name), t.type_name)
-    for fr, logs in zip(frames, log_ns):
-        for t in DEMO_TOPICS:
-            if t.name in skip:
-                continue
-            data = serialize_message(fr[t.name][0])
-            stamp = header_stamp_ns(data)
-            writer.write(resolve(NS, t.name), data, logs[t.name], logs[t.name] if stamp is None else stamp)
+    events = [(logs[t.name], t.name, fr[t.name][0]) for fr, logs in zip(frames, log_ns)
+              for t in DEMO_TOPICS if t.name not in skip]
+    for log, name, msg in sorted([*events, *extra], key=lambda e: e[0]):
+        data = serialize_message(msg)
+        stamp = header_stamp_ns(data)
+        writer.write(resolve(NS, name), data, log, log if stamp is None else stamp)
     writer.close()
     return path
 
@@ -267,6 +273,19 @@ def lockstep_logs(n: int, wall0: int = 1_700_000_000 * 10**9) -> list[dict[str, 
     """Receive times of n lockstep frames 10 ms apart, within a frame in `PUBLISH_ORDER`, 1 ms apart."""
     return [{t.name: wall0 + k * 10_000_000 + i * 1_000_000 for i, t in enumerate(PUBLISH_ORDER)}
             for k in range(n)]
+
+
+def late_input_logs(n: int, wall0: int = 1_700_000_000 * 10**9) -> list[dict[str, int]]:
+    """Receive times of n lockstep frames 10 ms apart where frame k's glove message and command
+    reach the recorder only after frame k+1's sensor streams (each subscription is served in
+    turn, so a busy recorder takes them in any order across topics)."""
+    logs = []
+    for k in range(n):
+        row = {t.name: wall0 + k * 10_000_000 + i * 1_000_000 for i, t in enumerate(PUBLISH_ORDER)}
+        row[demo_topics.GLOVE.name] = wall0 + (k + 1) * 10_000_000 + 8_000_000
+        row[demo_topics.VALVES.name] = wall0 + (k + 1) * 10_000_000 + 9_000_000
+        logs.append(row)
+    return logs
 
 
 @pytest.fixture
@@ -402,6 +421,46 @@ def test_realtime_stream_is_held_on_the_20hz_grid(tmp_path):
     assert demo.u[2].tolist() == frames[1]["valve_commands"][1]["u"].tolist()  # tick 2 was late
     assert demo.glove is None  # glove messages were not recorded in this bag
     assert demo.max_hold_s["valve_commands"] == pytest.approx(0.05)  # the late tick's command
+
+
+def test_lockstep_inputs_are_placed_by_frame_not_by_receive_order(tmp_path):
+    """Lockstep: command k answers frame k and glove message k carries frame k's stamp, whatever
+    the order the recorder received them in; a resent glove message counts once and a glove
+    message stamped at no frame is dropped."""
+    n = 6
+    frames = [frame(k) for k in range(n)]
+    logs = late_input_logs(n)
+    wall_end = logs[-1][demo_topics.VALVES.name]
+    resent = (wall_end + 1, demo_topics.GLOVE.name, frames[2][demo_topics.GLOVE.name][0])
+    stray = (wall_end + 2, demo_topics.GLOVE.name, sensors.GLOVE.to_msg(wall_end, position=np.zeros(layout.N_JOINTS)))
+    path = write_bag(tmp_path / "lockstep.mcap", frames, logs, custom_data={TIMING_KEY: "lockstep"},
+                     extra=(resent, stray))
+    demo = load_demonstration(path)
+    assert list(demo.t_ns) == [T0_NS + k * FRAME_NS for k in range(n)]
+    for k in range(n):
+        np.testing.assert_array_equal(demo.x[k, HAND_OBJECT.slice("q")], frames[k]["joint_states"][1]["position"])
+        np.testing.assert_array_equal(demo.glove[k], frames[k]["glove/joint_states"][1]["position"])
+    np.testing.assert_array_equal(demo.u, np.stack([frames[k]["valve_commands"][1]["u"] for k in range(n - 1)]))
+    assert demo.max_hold_s["glove/joint_states"] == 0.0 and demo.max_hold_s["valve_commands"] == 0.0
+
+    # The same messages without the timing: the realtime rule (newest frame received before
+    # each input) puts command k and glove k on frame k + 1.
+    realtime = load_demonstration(write_bag(tmp_path / "realtime.mcap", frames, logs))
+    assert realtime.t_ns[0] == T0_NS + FRAME_NS
+    np.testing.assert_array_equal(realtime.u[0], frames[0]["valve_commands"][1]["u"])
+    np.testing.assert_array_equal(realtime.glove[0], frames[0]["glove/joint_states"][1]["position"])
+
+
+def test_lockstep_recording_with_more_commands_than_frames_is_refused(tmp_path):
+    """One command per frame: a command without its frame means the recording missed the start."""
+    n = 4
+    frames = [frame(k) for k in range(n)]
+    extra = (1, demo_topics.VALVES.name, frames[0][demo_topics.VALVES.name][0])  # before every frame
+    path = write_bag(tmp_path / "missed_start.mcap", frames, lockstep_logs(n), custom_data={TIMING_KEY: "lockstep"},
+                     extra=(extra,))
+    assert refusal(load_demonstration, path) == (
+        "/adroit/valve_commands: 5 commands for 4 frames, but in lockstep each command answers one frame: "
+        "the recording must start at the episode's first frame")
 
 
 def test_states_going_backwards_are_refused(tmp_path):

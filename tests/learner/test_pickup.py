@@ -99,37 +99,33 @@ def test_evaluation_is_deterministic_for_a_seed(demo0, tmp_path):
     assert evaluate.parse_angles("-15:15:5") == [-15, -10, -5, 0, 5, 10, 15]
 
 
-def test_scripted_recording_round_trips_through_the_graph(domain_id, tmp_path, demo0):
+def test_scripted_recording_through_the_lockstep_graph_is_the_in_process_demonstration(domain_id, tmp_path, demo0):
+    """`adroit demo record --operator scripted` (sim, teleop and operator processes, lockstep)
+    records exactly `demonstrate(0)`: each frame is answered with the glove angles of its own
+    step, the episode is draw 0 of the same seed (initial state and sensor noise), and the loader
+    puts the j-th command on the j-th frame. Any frame answered with another frame's glove
+    angles, or a command placed one frame off, would change u from there on."""
+    from adroit_learner_node.demo.loader import TIMING_KEY, load_demonstration, load_recording
     from adroit_learner_node.demo.replay import load_demo
 
     out = tmp_path / "demo.mcap"
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     done = subprocess.run([sys.executable, "-m", "adroit_learner_node.cli", "demo", "record", "--operator",
                            "scripted", "--angle", "0", "--out", str(out)], env=env, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=180)
     assert done.returncode == 0, done.stdout + done.stderr
+    assert "picked the tube up" in done.stdout
     demo = load_demo(out)
     assert demo.T == demo0.T and demo.object_yaw_rad == 0.0 and demo.meta["adroit/operator"] == "scripted"
-    assert demo.x.shape == (121, 100)
-    # The glove stream is in the file, one message per frame at least. Whether the resampled
-    # demonstration carries it depends on whether the first glove message reached the recorder
-    # after frame 0 (topics are not ordered against each other; docs/demo_recording.md).
-    from adroit_learner_node.demo.loader import load_recording
-    glove = load_recording(out).topics["/adroit/glove/joint_states"]
-    assert len(glove) >= demo.T, done.stdout
-    assert demo.glove is None or demo.glove.shape == (121, 24)
-    # Values round-trip: the demonstration's first state is the first recorded frame, its
-    # grid is the controller's 20 Hz, and the hand moved as the operator asked.
+    assert demo.meta[TIMING_KEY] == "lockstep"
+    np.testing.assert_array_equal(demo.u, demo0.u)
+    np.testing.assert_array_equal(demo.glove, demo0.glove)
+    np.testing.assert_array_equal(demo.x, demo0.x)
+    # The grid is the recorded frames themselves: 20 Hz from the reset's frame 0.
     from adroit_msgs_py import sensors
-
-    from adroit_learner_node.demo.loader import load_demonstration
 
     resampled = load_demonstration(out)
     frames = [sensors.JOINTS.from_msg(m) for m in load_recording(out).topics["/adroit/joint_states"].messages]
-    at_t0 = next(f for f in frames if f.stamp_ns == resampled.t_ns[0])
-    np.testing.assert_array_equal(resampled.q_hat[0], at_t0.position)
+    assert resampled.t_ns[0] == frames[0].stamp_ns
+    assert [f.stamp_ns for f in frames[:len(resampled.t_ns)]] == list(resampled.t_ns)
     assert np.all(np.diff(resampled.t_ns) == 50_000_000)
-    # In lockstep the teleop answers each frame with the newest glove message, which can be
-    # one frame old when the machine is loaded (docs/pickup.md), so the recorded motion is
-    # not compared sample by sample with the in-process demonstration; its reach is.
-    assert np.abs(demo.q_hat[-1] - demo.q_hat[0]).max() > 0.5

@@ -1,14 +1,22 @@
 """Glove teleoperation node (`ros2 run adroit_policy_node teleop`), the paper's equation 2.
 
 Subscribes to the glove's joint angles q^c (``glove/joint_states``, the hand's
-joint names, position only) and the hand's ``joint_states``; on every
-``joint_states`` message it publishes
+joint names, position only) and the hand's ``joint_states``; it answers every
+``joint_states`` frame with
 u = clip(gain * J_tendon (q - q^c + damping_s * qdot), -1, 1) on
 ``valve_commands`` (`TeleopMapping`; ``damping_s:=0.0`` is equation 2 exactly,
-the default adds a velocity term, see `adroit_policy_node.teleop`). Answering each hand frame makes the
-same node drive a realtime sim (at its publish rate) and a lockstep sim (one
-control period per frame). Without a glove reading newer than
-``max_glove_age_s`` it sends `SAFE_COMMAND` instead.
+the default adds a velocity term, see `adroit_policy_node.teleop`). Answering each
+hand frame makes the same node drive a realtime sim (at its publish rate) and a
+lockstep sim (one control period per frame). Which glove reading answers a frame:
+
+* realtime: the newest one; without a reading newer than ``max_glove_age_s``
+  (wall time) it sends `SAFE_COMMAND` instead.
+* lockstep: exactly the glove message whose header stamp equals the frame's stamp
+  (the scripted operator stamps its glove angles with the frame they answer), so a
+  lockstep run does not depend on which of the two messages arrives first. A frame
+  waits for its glove message (`GloveForFrame`); a frame still waiting after
+  ``max_glove_age_s`` is reported in the log. The wait cannot be replaced by a
+  safe command without making a lockstep run depend on the machine's load.
 
 J_tendon is read by tendon name from the sim's model (`adroit_sim_node.model.tendon_jacobian`).
 """
@@ -31,6 +39,73 @@ from adroit_policy_node.teleop import DEFAULT_DAMPING_S, DEFAULT_GAIN, TeleopMap
 
 PARAM_MAX_GLOVE_AGE = "max_glove_age_s"
 PARAM_DAMPING = "damping_s"
+GLOVE_CAPACITY = 64
+"""Glove messages for frames not yet seen that lockstep keeps (the oldest stamps go first)."""
+WAIT_CHECK_PERIOD_S = 1.0
+"""Wall period of the lockstep check for a frame that waits too long for its glove message."""
+
+
+class GloveForFrame:
+    """Lockstep pairing of each hand frame with the glove message stamped for it.
+
+    Frames and glove messages arrive on two topics, in either order. A frame is
+    answered once the glove message with its stamp is there, whichever came first;
+    glove messages for frames not seen yet are kept (up to `capacity`). Only the
+    newest frame waits: a lockstep sim sends the next frame only after an answer, so
+    a newer frame means the older one will never be answered (a reset), and answering
+    it late would advance the sim twice. Glove messages stamped at or before the last
+    answered frame are stale (resent duplicates) and ignored; a frame stamped at or
+    before it means the sim started again, and every kept glove message is dropped.
+
+    Attributes:
+        capacity: glove messages kept at most.
+        superseded: frames replaced by a newer frame before their glove message came.
+    """
+
+    def __init__(self, capacity: int = GLOVE_CAPACITY):
+        self.capacity = capacity
+        self.superseded = 0
+        self._gloves: dict[int, np.ndarray] = {}
+        self._waiting: tuple[int, object] | None = None
+        self._answered_ns: int | None = None
+
+    @property
+    def waiting_ns(self) -> int | None:
+        """Stamp of the frame waiting for its glove message, or None."""
+        return None if self._waiting is None else self._waiting[0]
+
+    @property
+    def newest_glove_ns(self) -> int | None:
+        """Stamp of the newest kept glove message, or None (for reports)."""
+        return max(self._gloves, default=None)
+
+    def add_frame(self, stamp_ns: int, frame: object) -> tuple[object, np.ndarray] | None:
+        """A new hand frame: (frame, its glove angles) if it can be answered now, else None."""
+        if self._answered_ns is not None and stamp_ns <= self._answered_ns:
+            self._gloves.clear()
+            self._answered_ns = None
+        if self._waiting is not None:
+            self.superseded += 1
+        self._waiting = (stamp_ns, frame)
+        return self._match()
+
+    def add_glove(self, stamp_ns: int, q_glove: np.ndarray) -> tuple[object, np.ndarray] | None:
+        """A glove message: (the frame it answers, its angles) if that frame is waiting, else None."""
+        if self._answered_ns is not None and stamp_ns <= self._answered_ns:
+            return None
+        self._gloves[stamp_ns] = q_glove
+        while len(self._gloves) > self.capacity:
+            del self._gloves[min(self._gloves)]
+        return self._match()
+
+    def _match(self) -> tuple[object, np.ndarray] | None:
+        if self._waiting is None or self._waiting[0] not in self._gloves:
+            return None
+        stamp_ns, frame = self._waiting
+        q_glove = self._gloves.pop(stamp_ns)
+        self._waiting, self._answered_ns = None, stamp_ns
+        self._gloves = {s: q for s, q in self._gloves.items() if s > stamp_ns}
+        return frame, q_glove
 
 
 def _descriptor(description: str, low: float, high: float, read_only: bool = False) -> ParameterDescriptor:
@@ -48,7 +123,7 @@ def load_tendon_jacobian() -> np.ndarray:
 
 
 class TeleopNode(Node):
-    """u = clip(k J_tendon (q - q^c), -1, 1) on every hand frame."""
+    """u = clip(k J_tendon (q - q^c), -1, 1) on every hand frame (see the module docstring)."""
 
     def __init__(self, jacobian: np.ndarray | None = None, **kwargs):
         super().__init__(names.TELEOP_NODE, **kwargs)
@@ -57,19 +132,26 @@ class TeleopNode(Node):
         self.declare_parameter(PARAM_DAMPING, DEFAULT_DAMPING_S, _descriptor(
             "d of u = k J_tendon (q - q^c + d qdot), s; 0 = the paper's equation 2", 0.0, 10.0))
         self.declare_parameter(PARAM_MAX_GLOVE_AGE, 0.5, _descriptor(
-            "glove readings older than this (s, wall time) are ignored: safe command", 0.001, 3600.0))
+            "realtime: glove readings older than this (s, wall time) are ignored: safe command; "
+            "lockstep: a frame waiting this long for its glove message is reported", 0.001, 3600.0))
         self.declare_parameter(names.PARAM_TIMING, names.TIMING_REALTIME, ParameterDescriptor(
-            description="lockstep: reliable hand frames, each answered; realtime: best-effort", read_only=True))
+            description="lockstep: reliable hand frames, each answered with the glove message stamped "
+                        "for it; realtime: best-effort, the newest glove reading", read_only=True))
         timing = self.get_parameter(names.PARAM_TIMING).value
         if timing not in names.TIMINGS:
             raise ValueError(f"{names.PARAM_TIMING}: expected one of {names.TIMINGS}, got {timing!r}")
+        self.lockstep = timing == names.TIMING_LOCKSTEP
         self._jacobian = load_tendon_jacobian() if jacobian is None else jacobian
         self._glove: tuple[np.ndarray, float] | None = None
+        self.pairing = GloveForFrame()
+        self._waiting_since = 0.0
         self.dropped = 0
-        hand_qos = qos.LOCKSTEP if timing == names.TIMING_LOCKSTEP else qos.SENSOR_SUB
+        sub_qos = qos.LOCKSTEP if self.lockstep else qos.SENSOR_SUB
         self._commands = self.create_publisher(Float64MultiArray, names.VALVE_COMMANDS, qos.COMMAND)
-        self.create_subscription(JointState, names.GLOVE_JOINT_STATES, self._on_glove, qos.SENSOR_SUB)
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_joints, hand_qos)
+        self.create_subscription(JointState, names.GLOVE_JOINT_STATES, self._on_glove, sub_qos)
+        self.create_subscription(JointState, names.JOINT_STATES, self._on_joints, sub_qos)
+        if self.lockstep:
+            self.create_timer(WAIT_CHECK_PERIOD_S, self._report_waiting)
         self.get_logger().info(f"teleop ready: gain {self._gain()} 1/m, damping "
                                f"{self.get_parameter(PARAM_DAMPING).value} s, timing {timing}")
 
@@ -78,11 +160,14 @@ class TeleopNode(Node):
 
     def _on_glove(self, msg: JointState) -> None:
         try:
-            q_glove = sensors.GLOVE.from_msg(msg).position
+            reading = sensors.GLOVE.from_msg(msg)
         except ValueError as err:
             self._drop(names.GLOVE_JOINT_STATES, err)
             return
-        self._glove = (q_glove, time.monotonic())
+        if self.lockstep:
+            self._answer(self.pairing.add_glove(reading.stamp_ns, reading.position))
+        else:
+            self._glove = (reading.position, time.monotonic())
 
     def _on_joints(self, msg: JointState) -> None:
         try:
@@ -90,15 +175,38 @@ class TeleopNode(Node):
         except ValueError as err:
             self._drop(names.JOINT_STATES, err)
             return
-        self._commands.publish(sensors.valves_to_msg(self._command(reading.position, reading.velocity)))
+        if self.lockstep:
+            self._waiting_since = time.monotonic()
+            self._answer(self.pairing.add_frame(reading.stamp_ns, reading))
+        else:
+            self._commands.publish(sensors.valves_to_msg(self._realtime_command(reading)))
 
-    def _command(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+    def _answer(self, matched: tuple[sensors.JointReading, np.ndarray] | None) -> None:
+        """Lockstep: publish the command of a frame paired with its glove angles."""
+        if matched is not None:
+            frame, q_glove = matched
+            self._commands.publish(sensors.valves_to_msg(self._mapping().command(
+                frame.position, q_glove, frame.velocity)))
+
+    def _realtime_command(self, reading: sensors.JointReading) -> np.ndarray:
         max_age = self.get_parameter(PARAM_MAX_GLOVE_AGE).value
         if self._glove is None or time.monotonic() - self._glove[1] > max_age:
             return SAFE_COMMAND
-        # Built per command so changed parameters apply at once; the cost is a 40x24 matvec.
-        mapping = TeleopMapping(self._jacobian, self._gain(), self.get_parameter(PARAM_DAMPING).value)
-        return mapping.command(q, self._glove[0], qdot)
+        return self._mapping().command(reading.position, self._glove[0], reading.velocity)
+
+    def _mapping(self) -> TeleopMapping:
+        """Built per command so changed parameters apply at once; the cost is a 40x24 matvec."""
+        return TeleopMapping(self._jacobian, self._gain(), self.get_parameter(PARAM_DAMPING).value)
+
+    def _report_waiting(self) -> None:
+        """Lockstep: log a frame that has waited longer than max_glove_age_s for its glove message."""
+        stamp = self.pairing.waiting_ns
+        if stamp is None or time.monotonic() - self._waiting_since <= self.get_parameter(PARAM_MAX_GLOVE_AGE).value:
+            return
+        self.get_logger().warning(
+            f"frame {stamp} ns waits for the glove message stamped {stamp} ns "
+            f"(newest glove message kept: {self.pairing.newest_glove_ns}); is the operator running?",
+            throttle_duration_sec=5.0)
 
     def _drop(self, topic: str, err: ValueError) -> None:
         self.dropped += 1

@@ -14,10 +14,21 @@ them onto the controller's grid ``t_k = t_0 + k*dt``:
 
 * Time base: the hand driver's frame time. Sensor streams (joint, cylinder,
   tactile, mocap) are placed at their header stamps. Inputs (valve commands,
-  glove) carry no frame time of their own, so each is placed at the stamp of
-  the newest ``joint_states`` frame received before it: the frame a
-  controller answering in lockstep, or ticking in realtime, had seen. Inputs
-  received before the first frame are dropped.
+  glove) are placed on the frames by one of two rules:
+
+  - lockstep (the recording's ``custom_data`` says ``adroit/timing: lockstep``,
+    `TIMING_KEY`, as `adroit demo record --operator` writes it): the recording
+    starts at the episode's first frame and the sim sends one frame per command,
+    so the j-th valve command (in the order of its topic) answers the j-th frame.
+    A glove message belongs to the frame whose stamp it carries (the operator
+    node stamps it so, and the lockstep teleop answers a frame only with that
+    message); glove messages stamped at no frame are dropped, a resent duplicate
+    counts once. Neither depends on the order in which the recorder received the
+    topics, which is not defined across topics.
+  - otherwise (realtime, or a recording that does not say): each input is placed
+    at the stamp of the newest ``joint_states`` frame received before it, the
+    frame a controller ticking on the latest messages had seen. Inputs received
+    before the first frame are dropped.
 * Zero-order hold: the value of a stream at ``t_k`` is its latest sample
   placed at or before ``t_k`` -- what a 20 Hz controller sampling the latest
   message of each stream sees (DESIGN.md section 4). Nothing is interpolated.
@@ -59,6 +70,12 @@ _FOOTER_SIZE = 1 + 8 + 8 + 8 + 4
 """Footer record: opcode, record length, summary start, summary offset start, summary CRC."""
 
 _NS_PER_S = 1_000_000_000
+
+TIMING_KEY = "adroit/timing"
+"""rosbag2 ``custom_data`` key: the recorded graph's timing, ``lockstep`` or ``realtime``.
+
+With ``lockstep`` the inputs are placed by frame correspondence, otherwise by receive
+order (module docstring)."""
 
 
 class RecordingError(ValueError):
@@ -361,7 +378,8 @@ def load_demonstration(path: str | Path, layout: StateLayout = HAND_OBJECT, dt: 
 
     Raises:
         ValueError: naming the file: not a finished rosbag2 MCAP, a required topic missing or
-            empty, a message breaking the contract, time running backwards, or too short.
+            empty, a message breaking the contract, time running backwards, too short, or
+            (lockstep) more valve commands than frames.
     """
     if not dt > 0:
         raise ValueError(f"dt must be positive, got {dt}")
@@ -425,6 +443,7 @@ def _decode_all(rec: Recording, ns: str) -> dict[str, Stream]:
     """Every recorded demonstration topic, validated and placed on the sensor time base."""
     joints = rec.topic(resolve(ns, demo_topics.JOINTS.name))
     frames = _decode(joints, demo_topics.JOINTS)
+    lockstep = rec.custom_data.get(TIMING_KEY) == names.TIMING_LOCKSTEP
     streams = {}
     for topic in demo_topics.DEMO_TOPICS:
         record = rec.topics.get(resolve(ns, topic.name))
@@ -433,7 +452,14 @@ def _decode_all(rec: Recording, ns: str) -> dict[str, Stream]:
         if record.type_name != topic.type_name:
             raise ValueError(f"{record.name} has type {record.type_name}, expected {topic.type_name}")
         decoded = frames if topic is demo_topics.JOINTS else _decode(record, topic)
-        streams[topic.name] = decoded if topic.sensor_time else _place_inputs(record, decoded, joints, frames)
+        if topic.sensor_time:
+            streams[topic.name] = decoded
+        elif not lockstep:
+            streams[topic.name] = _place_by_receive_order(record, decoded, joints, frames)
+        elif topic is demo_topics.VALVES:
+            streams[topic.name] = _place_commands_in_order(record, decoded, frames)
+        else:
+            streams[topic.name] = _place_at_frame_stamps(decoded, frames)
     return streams
 
 
@@ -477,11 +503,28 @@ def _check_monotonic(name: str, stamps_ns: np.ndarray) -> None:
         )
 
 
-def _place_inputs(record: TopicRecord, decoded: Stream, joints: TopicRecord, frames: Stream) -> Stream:
-    """Place input messages at the stamp of the newest joint frame received before each."""
+def _place_by_receive_order(record: TopicRecord, decoded: Stream, joints: TopicRecord, frames: Stream) -> Stream:
+    """Realtime: place input messages at the stamp of the newest joint frame received before each."""
     k = np.searchsorted(joints.log_ns, record.log_ns, side="right") - 1
     keep = k >= 0
     return Stream(frames.stamps_ns[k[keep]], {key: v[keep] for key, v in decoded.values.items()})
+
+
+def _place_commands_in_order(record: TopicRecord, decoded: Stream, frames: Stream) -> Stream:
+    """Lockstep: the j-th command answers the j-th frame (one frame per command, from frame 0)."""
+    n = len(record)
+    if n > len(frames.stamps_ns):
+        raise ValueError(
+            f"{record.name}: {n} commands for {len(frames.stamps_ns)} frames, but in lockstep each command "
+            "answers one frame: the recording must start at the episode's first frame")
+    return Stream(frames.stamps_ns[:n], dict(decoded.values))
+
+
+def _place_at_frame_stamps(decoded: Stream, frames: Stream) -> Stream:
+    """Lockstep: each stamped input at its own stamp if a frame has it, once per stamp; others dropped."""
+    stamps, first = np.unique(decoded.stamps_ns, return_index=True)
+    keep = first[np.isin(stamps, frames.stamps_ns)]
+    return Stream(decoded.stamps_ns[keep], {key: v[keep] for key, v in decoded.values.items()})
 
 
 def _grid(streams: Mapping[str, Stream], state_streams: Sequence[str], dt_ns: int) -> np.ndarray:
@@ -530,6 +573,7 @@ __all__ = [
     "Recording",
     "RecordingError",
     "Stream",
+    "TIMING_KEY",
     "TopicRecord",
     "hold_indices",
     "load_demonstration",

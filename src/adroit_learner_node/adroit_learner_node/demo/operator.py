@@ -130,6 +130,14 @@ class ScriptedOperator:
         """T, control periods of the demonstration."""
         return int(round(self.duration_s / CONTROL_PERIOD_S))
 
+    def glove_at_step(self, k: int) -> np.ndarray:
+        """(24,) glove joint angles for frame k of the demonstration (t = k * CONTROL_PERIOD_S), rad.
+
+        The in-process demonstration and the lockstep operator node both take the
+        script time of a frame from here, so they play bit-identical angles.
+        """
+        return self.glove(k * CONTROL_PERIOD_S)
+
     def glove(self, t_s: float) -> np.ndarray:
         """(24,) glove joint angles q^c at `t_s` seconds after the start, rad."""
         s = self.strategy
@@ -200,6 +208,9 @@ def demonstrate(object_yaw_rad: float, operator: ScriptedOperator | None = None,
 
     Step k: the hand's frame x_k, the teleop command u_k = teleop(q_k, q^c(t_k), qdot_k)
     held for one control period, as the lockstep graph (sim + teleop + operator) runs it.
+    The driver is reset to draw 0 of `init_seed` (initial state and sensor noise), as the
+    sim node's first reset after its ``initial_state.*`` parameters are set, so a lockstep
+    recording (`record_scripted`) of the same heading and seed gives the same trajectory.
     """
     from adroit_learner_node.inprocess import sim_parameter_values
     from adroit_learner_node.sample_source import EpisodeRequest
@@ -221,7 +232,7 @@ def demonstrate(object_yaw_rad: float, operator: ScriptedOperator | None = None,
     reading = driver.read()
     for k in range(operator.steps + 1):
         xs.append(reading.state(HAND_OBJECT))
-        gloves.append(operator.glove(k * CONTROL_PERIOD_S))
+        gloves.append(operator.glove_at_step(k))
         if k == operator.steps:
             break
         us.append(mapping.command(reading.q, gloves[-1], reading.qdot))

@@ -3,18 +3,25 @@
     python -m adroit_learner_node.demo.operator_node --ros-args -r __ns:=/adroit \\
         -p object_yaw_rad:=0.0 -p timing:=lockstep
 
-It plays `ScriptedOperator.glove(t)` (sensor_msgs/JointState, the hand's joint
-names, position only), to be turned into valve commands by the teleop node. The
-script starts on the ``glove/start`` service (std_srvs/Trigger) or, with
-``autostart:=true``, at the first hand frame.
+It plays `ScriptedOperator` (sensor_msgs/JointState, the hand's joint names,
+position only), to be turned into valve commands by the teleop node. The script
+starts on the ``glove/start`` service (std_srvs/Trigger) or, with
+``autostart:=true``, at the first hand frame. In lockstep the service refuses
+(success false) until the node's ``joint_states`` subscription and its glove
+publisher have matched their peers, since a lost frame 0 would stall the graph.
 
-* lockstep: script time is sim time. Until started, and between frames, the
-  glove of t = 0 is republished at 20 Hz (wall) so the teleop node has a fresh
-  reading for frame 0. Once started, the first ``joint_states`` frame is t = 0
-  and on each frame t_k the node publishes the glove of t_k + 0.05 s, the
-  angles the teleop node answers frame k + 1 with (a person's glove leads the
-  hand they watch).
-* realtime: a ``rate_hz`` timer publishes the glove of the wall time since the start.
+* lockstep: script time is frame time. The node answers every ``joint_states``
+  frame with one glove message stamped with that frame's stamp, which is the one
+  message the lockstep teleop node answers that frame with. Once started, the
+  next frame is step 0 and the frame stamped t_k is step
+  k = round((t_k - t_0) / 0.05 s), played as `ScriptedOperator.glove_at_step`
+  (k), exactly as the in-process `demonstrate`; before the start every frame
+  gets the glove of step 0. If no frame follows for `RESEND_PERIOD_S` (wall),
+  the last glove message is sent again, unchanged (stamp included), so a teleop
+  node whose subscription matched late still gets the message its frame waits
+  for; the teleop node and the loader ignore the duplicate.
+* realtime: a ``rate_hz`` timer publishes the glove of the wall time since the
+  start (of t = 0 before it), stamped with the ROS clock.
 
 After the script's end it keeps holding the final pose.
 """
@@ -34,10 +41,12 @@ from adroit_msgs_py import names, qos, sensors
 from adroit_learner_node.demo.operator import CONTROL_PERIOD_S, ScriptedOperator
 
 START_SERVICE = "glove/start"
-OPERATOR_NODE = "scripted_operator"
 """std_srvs/Trigger: start (or restart) the script."""
-IDLE_PERIOD_S = 0.05
-"""Wall period of republishing the glove before the start (and in realtime between ticks)."""
+OPERATOR_NODE = "scripted_operator"
+RESEND_PERIOD_S = 0.5
+"""Lockstep: wall time without a new frame after which the last glove message is sent again."""
+PERIOD_NS = round(CONTROL_PERIOD_S * 1e9)
+"""The lockstep sim's frame period (one control period per command), ns."""
 
 
 class OperatorNode(Node):
@@ -48,7 +57,8 @@ class OperatorNode(Node):
         self.declare_parameter("object_yaw_rad", 0.0, ParameterDescriptor(
             description="the tube's initial heading as the operator sees it, rad", read_only=True))
         self.declare_parameter(names.PARAM_TIMING, names.TIMING_LOCKSTEP, ParameterDescriptor(
-            description="lockstep: script on sim frame time; realtime: on wall time", read_only=True))
+            description="lockstep: one glove message per sim frame, stamped with it; realtime: on wall time",
+            read_only=True))
         self.declare_parameter("rate_hz", 100.0, ParameterDescriptor(
             description="realtime glove publishing rate, Hz", read_only=True))
         self.declare_parameter("autostart", False, ParameterDescriptor(
@@ -56,19 +66,30 @@ class OperatorNode(Node):
         self.operator = ScriptedOperator(float(self.get_parameter("object_yaw_rad").value))
         self.lockstep = self.get_parameter(names.PARAM_TIMING).value == names.TIMING_LOCKSTEP
         self._armed = bool(self.get_parameter("autostart").value)
-        self._t0: float | None = None
+        self._t0: float | None = None  # realtime: monotonic time of the start
+        self._frame0_ns: int | None = None  # lockstep: stamp of the script's step 0
+        self._last: JointState | None = None
+        self._quiet = False
         self._glove = self.create_publisher(JointState, names.GLOVE_JOINT_STATES, qos.COMMAND)
         hand_qos = qos.LOCKSTEP if self.lockstep else qos.SENSOR_SUB
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_frame, hand_qos)
+        self._frames = self.create_subscription(JointState, names.JOINT_STATES, self._on_frame, hand_qos)
         self.create_service(Trigger, START_SERVICE, self._on_start)
-        period = IDLE_PERIOD_S if self.lockstep else 1.0 / float(self.get_parameter("rate_hz").value)
-        self.create_timer(period, self._on_timer)
+        if self.lockstep:
+            self.create_timer(RESEND_PERIOD_S, self._resend)
+        else:
+            self.create_timer(1.0 / float(self.get_parameter("rate_hz").value), self._on_timer)
 
-    def _publish(self, t_s: float, stamp_ns: int) -> None:
-        self._glove.publish(sensors.GLOVE.to_msg(stamp_ns, position=self.operator.glove(max(t_s, 0.0))))
+    def connected(self) -> bool:
+        """Whether a hand publisher and a glove subscriber are matched (lockstep needs both for frame 0)."""
+        return self._frames.get_publisher_count() > 0 and self._glove.get_subscription_count() > 0
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        self._armed, self._t0 = True, None
+        if self.lockstep and not self.connected():
+            response.success = False
+            response.message = ("not started: no hand frame publisher or no glove subscriber matched yet; "
+                                "frame 0 would be lost (call again)")
+            return response
+        self._armed, self._t0, self._frame0_ns = True, None, None
         if not self.lockstep:
             self._t0 = time.monotonic()
         response.success = True
@@ -81,17 +102,29 @@ class OperatorNode(Node):
                 self._t0 = time.monotonic()
             return
         stamp = sensors.JOINTS.from_msg(msg).stamp_ns
-        if self._armed and self._t0 is None:
-            self._t0 = stamp * 1e-9
-        if self._t0 is not None:
-            self._publish(stamp * 1e-9 - self._t0 + CONTROL_PERIOD_S, stamp + int(CONTROL_PERIOD_S * 1e9))
+        if self._armed and self._frame0_ns is None:
+            self._frame0_ns = stamp
+        self._last = sensors.GLOVE.to_msg(stamp, position=self.operator.glove_at_step(self.step_of(stamp)))
+        self._quiet = False
+        self._glove.publish(self._last)
+
+    def step_of(self, stamp_ns: int) -> int:
+        """Lockstep: the script step of the frame stamped `stamp_ns` (0 until the script starts)."""
+        if self._frame0_ns is None:
+            return 0
+        return max(0, round((stamp_ns - self._frame0_ns) / PERIOD_NS))
+
+    def _resend(self) -> None:
+        """Lockstep: send the last glove message again if no frame came for a whole period."""
+        if self._quiet and self._last is not None:
+            self._glove.publish(self._last)
+        self._quiet = True
 
     def _on_timer(self) -> None:
-        now_ns = self.get_clock().now().nanoseconds
-        if self._t0 is None:
-            self._publish(0.0, now_ns)
-        elif not self.lockstep:
-            self._publish(time.monotonic() - self._t0, now_ns)
+        """Realtime: the glove of the wall time since the start (t = 0 before it)."""
+        t_s = 0.0 if self._t0 is None else time.monotonic() - self._t0
+        self._glove.publish(sensors.GLOVE.to_msg(self.get_clock().now().nanoseconds,
+                                                 position=self.operator.glove(t_s)))
 
 
 def main(args=None) -> int:

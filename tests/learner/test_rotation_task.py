@@ -5,7 +5,8 @@ import numpy as np
 from adroit_learner_node.algorithm.config import LearnerConfig
 from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.sample_source import EpisodeRequest
-from adroit_learner_node.tasks import ROTATION_ANGLE_RAD, make_task, task_config
+from adroit_learner_node.tasks import (ROTATION_ANGLE_RAD, ROTATION_VARIANTS, hand_pose, make_task,
+                                       rotation_start_pose, task_config)
 from adroit_learner_node.algorithm.iteration import TrajectoryLearner
 
 
@@ -14,6 +15,42 @@ def test_rotation_loads_its_shipped_configuration_and_other_tasks_the_defaults()
     assert rotation.init_policy.variance < LearnerConfig().init_policy.variance
     assert rotation.prior.kind == "gaussian"
     assert task_config("positioning") == LearnerConfig()
+
+
+def test_one_way_rotations_start_with_the_wrist_deviated_against_the_turn_and_hold_that_pose():
+    from adroit_msgs_py import names
+    from adroit_sim_node.scenes import HAND_POSES
+
+    wrj1 = {v: HAND_POSES[rotation_start_pose(v)]["WRJ1"] for v in ROTATION_VARIANTS}
+    assert wrj1["cw"] == wrj1["cw-ccw"] < wrj1["cw-no-wrist"] < wrj1["ccw"]  # ulnar for clockwise first
+    for variant in ("cw", "ccw", "cw-ccw"):
+        task = make_task("rotation", variant)
+        assert task.sim_params[names.PARAM_INITIAL_POSE] == rotation_start_pose(variant)
+        q_star = hand_pose(**HAND_POSES[rotation_start_pose(variant)])
+        x = np.zeros((task.horizon + 1, task.layout.dim))
+        x[:, task.layout.slice("q")] = q_star
+        u = np.zeros((1, task.horizon, 40))
+        assert np.all(task.cost.term_totals(x[None], u)["joint"] == 0.0)  # q* is the start pose
+        x[:, task.layout.slice("q")] = hand_pose(**HAND_POSES["cup"])
+        assert np.all(task.cost.term_totals(x[None], u)["joint"] > 0.0)
+
+
+def test_rotations_about_the_vertical_hold_the_wrist_flexion_closed_and_the_policy_obeys():
+    """The learner's policy for cw has mean 0 and no noise on WRJ0's valves; other valves explore."""
+    from adroit_learner_node.run import close_valves
+    from adroit_msgs_py.layout import CYLINDER_NAMES, WRIST_CYLINDERS, WRIST_FLEXION_CYLINDERS
+
+    expected = {"cw": WRIST_FLEXION_CYLINDERS, "ccw": WRIST_FLEXION_CYLINDERS, "cw-ccw": WRIST_FLEXION_CYLINDERS,
+                "cw-no-wrist": WRIST_CYLINDERS, "horizontal-cw": (), "horizontal-ccw": ()}
+    for variant, closed in expected.items():
+        assert make_task("rotation", variant).closed_valves == closed
+    task = make_task("rotation", "cw", horizon=5)
+    learner = TrajectoryLearner(task_config("rotation"), task.cost, task.horizon, task.layout.dim, 40)
+    policy = close_valves(learner.policy(), task.closed_valves)
+    idx = [CYLINDER_NAMES.index(c) for c in WRIST_FLEXION_CYLINDERS]
+    free = [i for i in range(40) if i not in idx]
+    assert np.all(policy.k[:, idx] == 0) and np.all(policy.K[:, idx] == 0) and np.all(policy.chol[:, idx] == 0)
+    assert np.all(np.abs(policy.chol[:, free, free]) > 0)
 
 
 def test_the_mean_zero_first_controller_keeps_the_tube_in_the_hand():

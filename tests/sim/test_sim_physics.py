@@ -86,10 +86,11 @@ def mujoco_axis(quat):
     return mat.reshape(3, 3)[:, 0]
 
 
-def test_the_tube_rests_in_the_cupped_hand_with_closed_valves():
+@pytest.mark.parametrize("pose", ["cup", "cup-ulnar", "cup-radial"])
+def test_the_tube_rests_in_the_cupped_hand_with_closed_valves(pose):
     """Rotation's reset leaves the (heavy) tube at rest on the palm: closed valves keep it there 2 s."""
     driver = make(scenes.ROTATION)
-    driver.reset(scenes.InitialState())
+    driver.reset(scenes.InitialState(hand_pose=pose))
     pos0, quat0 = tube_pose(driver)
     assert pos0[2] > scenes.TABLE_HEIGHT_M + 0.2  # on the hand, well above the floor
     driver.write(np.zeros(40))
@@ -99,6 +100,34 @@ def test_the_tube_rests_in_the_cupped_hand_with_closed_valves():
     # its axis keeps its direction (a slow roll about the axis is invisible to mocap)
     axis0, axis = (mujoco_axis(q) for q in (quat0, quat))
     assert np.degrees(np.arccos(min(1.0, float(axis @ axis0)))) < 3.0
+
+
+def tube_yaw_deg(driver) -> float:
+    axis = mujoco_axis(tube_pose(driver)[1])
+    return float(np.degrees(np.arctan2(axis[1], axis[0])))
+
+
+@pytest.mark.parametrize("pose, sign", [("cup-ulnar", -1.0), ("cup-radial", 1.0)])
+def test_the_deviated_wrist_turns_the_tube_far_in_its_direction(pose, sign):
+    """From the ulnar (radial) cup, driving WRJ1 across its range turns the tube clockwise
+    (anticlockwise) by more than 25 degrees, and keeps it in the hand: the reach the rotation
+    task's one-way variants start from (from the middle it is about 20)."""
+    from adroit_msgs_py.layout import ACTUATED_JOINTS, PAIR_FIRST_INDEX, PAIR_SECOND_INDEX
+
+    driver = make(scenes.ROTATION)
+    driver.reset(scenes.InitialState(hand_pose=pose))
+    wrj1 = ACTUATED_JOINTS.index("WRJ1")
+    u = np.zeros(40)
+    # The pair's first cylinder turns the tube anticlockwise (found by driving each way).
+    u[PAIR_FIRST_INDEX[wrj1]], u[PAIR_SECOND_INDEX[wrj1]] = 0.3 * sign, -0.3 * sign
+    yaw0 = tube_yaw_deg(driver)
+    driver.write(u)
+    driver.step(500)  # 1 s of opening
+    driver.write(np.zeros(40))
+    driver.step(1500)  # 3 s with the valves closed
+    turned = tube_yaw_deg(driver) - yaw0
+    assert sign * turned > 25.0, turned
+    assert tube_pose(driver)[0][2] > scenes.TABLE_HEIGHT_M + 0.2  # still in the hand
 
 
 def test_a_dropped_tube_lands_on_the_floor_below_the_rotation_hand():

@@ -16,7 +16,9 @@ Variants (paper tables 1 and 2):
   (the wrist's four valves held closed, so its pressures and posture hold: the
   pneumatic analogue of the paper's physically locked wrist), and
   ``horizontal-cw`` / ``horizontal-ccw`` (tilting the tube about the horizontal
-  axis perpendicular to it).
+  axis perpendicular to it). The vertical rotations (``cw``, ``ccw``, ``cw-ccw``)
+  hold the wrist's flexion closed and start with the wrist deviated against the
+  turn (`ROTATION_CLOSED_VALVES`, `ROTATION_START_POSES`).
 """
 
 from __future__ import annotations
@@ -42,7 +44,19 @@ SUCCESS_ANGLE_DEG = 20.0
 DROP_HEIGHT_M = 0.04
 """The tube counts as dropped when its centre ends this far below where it started."""
 ROTATION_START_POSE = "cup"
-"""The sim's hand pose at the start of rotation, and the cost's joint target q*."""
+"""The sim's hand pose at the start of rotation, and the cost's joint target q*, unless
+`ROTATION_START_POSES` names another for the variant."""
+ROTATION_START_POSES = {"cw": "cup-ulnar", "cw-ccw": "cup-ulnar", "ccw": "cup-radial"}
+"""Rotations about the vertical start with the wrist deviated against the (first) turn, so
+its range lies ahead of it (docs/rotation.md: about 36 degrees instead of 20)."""
+ROTATION_CLOSED_VALVES = {
+    "cw": layout.WRIST_FLEXION_CYLINDERS, "ccw": layout.WRIST_FLEXION_CYLINDERS,
+    "cw-ccw": layout.WRIST_FLEXION_CYLINDERS, "cw-no-wrist": layout.WRIST_CYLINDERS,
+}
+"""Valves each rotation variant holds closed. About the vertical, the wrist's flexion (WRJ0)
+only tilts the palm, and the tube then slides towards the fingers and falls: left free, the
+learner drove WRJ0 to its limit and dropped the tube in up to 4 of 5 samples per iteration
+(docs/rotation.md). The wrist-locked variant closes both wrist joints, as in the paper."""
 
 
 def hand_pose(**angles: float) -> np.ndarray:
@@ -180,6 +194,12 @@ def rotation_figures(targets: np.ndarray, lay: StateLayout, check_mid: bool) -> 
     return figures
 
 
+def rotation_start_pose(variant: str) -> str:
+    """The named hand pose a rotation variant starts from (and holds as its q*)."""
+    _check("rotation", variant, ROTATION_VARIANTS)
+    return ROTATION_START_POSES.get(variant, ROTATION_START_POSE)
+
+
 def rotation(variant: str = "cw", horizon: int = 100) -> TaskSpec:
     """In-hand rotation of the tube (paper section 6.2): turn it in place, keep the hand near its start."""
     from adroit_sim_node.scenes import HAND_POSES, scene_config
@@ -187,12 +207,13 @@ def rotation(variant: str = "cw", horizon: int = 100) -> TaskSpec:
     _check("rotation", variant, ROTATION_VARIANTS)
     lay = layout.HAND_OBJECT
     targets = rotation_targets(variant, horizon)
-    q_start = hand_pose(**HAND_POSES[ROTATION_START_POSE])
+    start_pose = rotation_start_pose(variant)
+    q_start = hand_pose(**HAND_POSES[start_pose])
     p_target = np.array(scene_config("rotation").object_pos, dtype=float)
     cost = rotation_cost(lay, q_start, p_target, targets)
-    closed = layout.WRIST_CYLINDERS if variant == "cw-no-wrist" else ()
+    closed = ROTATION_CLOSED_VALVES.get(variant, ())
     return TaskSpec(
-        "rotation", variant, {names.PARAM_SCENE: "rotation", names.PARAM_INITIAL_POSE: ROTATION_START_POSE},
+        "rotation", variant, {names.PARAM_SCENE: "rotation", names.PARAM_INITIAL_POSE: start_pose},
         lay, horizon, cost, rotation_figures(targets, lay, variant == "cw-ccw"),
         "final_object_angle_error_deg", closed,
     )

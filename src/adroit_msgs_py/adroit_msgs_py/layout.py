@@ -69,6 +69,9 @@ COUPLING_TENDONS: tuple[str, ...] = ("T_FFJ1c", "T_MFJ1c", "T_RFJ1c", "T_LFJ1c")
 """The 4 DIP-PIP coupling tendons (not actuated)."""
 
 WRIST_CYLINDERS: tuple[str, ...] = ("WRJ1r", "WRJ1l", "WRJ0u", "WRJ0d")
+"""The cylinders of the two wrist joints (deviation WRJ1, flexion WRJ0)."""
+WRIST_FLEXION_CYLINDERS: tuple[str, ...] = ("WRJ0u", "WRJ0d")
+"""The wrist flexion's (WRJ0) cylinders."""
 
 TOUCH_SITE_NAMES: tuple[str, ...] = (
     "Tch_fftip", "Tch_mftip", "Tch_rftip", "Tch_lftip", "Tch_thtip",

@@ -99,6 +99,12 @@ _CUP = dict(
     FFJ2=0.7, FFJ1=0.9, MFJ2=0.7, MFJ1=0.9, RFJ2=0.7, RFJ1=0.9, LFJ2=0.7, LFJ1=0.9,
     THJ4=0.5, THJ3=0.5,
 )
+# WRJ1 turns the palm about its normal, and with it a tube lying in the cup
+# (about 56 degrees of yaw per rad). From its ulnar side (-0.47 of [-0.52, 0.17])
+# the wrist can turn the tube about 36 degrees clockwise, from its radial side
+# (+0.12) as far anticlockwise; from the middle (-0.2) only about 20 either way.
+_CUP_ULNAR = {**_CUP, "WRJ1": -0.47}
+_CUP_RADIAL = {**_CUP, "WRJ1": 0.12}
 
 HAND_POSES: dict[str, dict[str, float]] = {
     "zero": _pose(),
@@ -110,6 +116,11 @@ HAND_POSES: dict[str, dict[str, float]] = {
     # The wrist's deviation (WRJ1, which turns the palm about its normal) sits
     # near the middle of its asymmetric range, so it can turn the tube either way.
     "cup": _pose(**_CUP),
+    # The cup with the wrist deviated to one side: where a clockwise (ulnar) or an
+    # anticlockwise (radial) rotation starts, as a person turns the wrist the other
+    # way before turning an object.
+    "cup-ulnar": _pose(**_CUP_ULNAR),
+    "cup-radial": _pose(**_CUP_RADIAL),
     "flexed": _pose(**{f"{f}{j}": 1.2 for f in ("FF", "MF", "RF", "LF") for j in ("J2", "J1")},
                     **{j: 1.37 for j in COUPLED_JOINTS}, THJ3=1.0),
 }

@@ -4,7 +4,8 @@
 
 1. the scripted operator's demonstration at 0 deg, and its success over headings;
 2. the replayed demonstration over +-15 deg (random headings, small initial noise);
-3. 10 iterations of learning from the demonstration, then the learned policy over +-15 deg;
+3. 10 iterations of learning from the demonstration, then the learned policy over +-15 deg,
+   for each learner seed of --learn-seeds (default 0, the `adroit learn` default);
 4. 10 iterations from scratch with the paper's cost, then its policy over +-15 deg.
 """
 
@@ -26,12 +27,12 @@ from adroit_learner_node.tasks import make_task
 from adroit_policy_node.policy_files import save_policy
 
 
-def learn(variant: str, demo, out: Path, iterations: int) -> Path:
+def learn(variant: str, demo, out: Path, iterations: int, seed: int = 0) -> Path:
     task = make_task("pickup", variant, demo=demo)
     config = pickup.learner_config()
     initial = pickup.demo_learner(config, task, demo) if variant == "demo" else None
     run = LearningRun(task, InProcessSampleSource(task.sim_params, task.layout),
-                      RunSettings(iterations, 5, 0, out), config, initial=initial)
+                      RunSettings(iterations, 5, seed, out), config, initial=initial)
     for row in run.run():
         print(f"  {variant} it {row['iteration']}: cost {row['cost_mean']:.1f}, samples' success "
               f"{row['success_rate']:.1f}, lift {row['lift_height_m']:.3f} m", flush=True)
@@ -52,6 +53,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/bench_pickup"))
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--trials", type=int, default=100)
+    parser.add_argument("--learn-seeds", type=int, nargs="+", default=[0],
+                        help="learner seeds of the runs from the demonstration (the trials are the same)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
@@ -63,8 +66,11 @@ def main() -> None:
     replay = save_policy(args.out / "replay.npz", replay_policy(demo))
     results = {"operator_by_heading": headings,
                "replay": success_over(replay, args.out / "map_replay.png", args.trials, "replayed demonstration")}
-    learned = learn("demo", demo, args.out / "from_demo", args.iterations)
-    results["learned"] = success_over(learned, args.out / "map_learned.png", args.trials, "learned from demo")
+    for seed in args.learn_seeds:
+        suffix = "" if seed == args.learn_seeds[0] else f"_seed{seed}"
+        learned = learn("demo", demo, args.out / f"from_demo{suffix}", args.iterations, seed)
+        results[f"learned{suffix}"] = success_over(learned, args.out / f"map_learned{suffix}.png", args.trials,
+                                                   f"learned from demo (seed {seed})")
     scratch = learn("scratch", None, args.out / "from_scratch", args.iterations)
     results["scratch"] = success_over(scratch, args.out / "map_scratch.png", args.trials, "from scratch")
     (args.out / "results.json").write_text(json.dumps(results, indent=2, default=str) + "\n")

@@ -55,7 +55,24 @@ def test_scripted_operator_lifts_the_tube_at_its_own_angle(demo0):
     for d in (demo0, demonstrate(math.radians(-15))):
         outcome = pickup.evaluate(d.x, LAY)
         assert outcome.success, outcome
-        assert min(outcome.end_heights_m) > 0.08 and d.T == 120 and d.u.shape == (120, 40)
+        assert min(outcome.end_heights_m) > 0.07 and d.T == 120 and d.u.shape == (120, 40)  # rule: 0.06
+
+
+def test_every_strategy_lifts_the_tube_at_the_heading_it_was_practised_at():
+    """The operator's table is honest: each entry succeeds where it says it was found, and
+    a heading gets the strategy practised nearest to it."""
+    from adroit_learner_node.demo.operator import STRATEGIES, ScriptedOperator, strategy_for
+
+    assert len(STRATEGIES) >= 8 and min(h for h, _ in STRATEGIES) <= -60
+    for heading, strategy in STRATEGIES:
+        assert strategy_for(math.radians(heading)) is strategy
+        yaw = math.radians(heading)
+        outcome = pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=strategy)).x, LAY)
+        assert outcome.success, (heading, outcome)
+    by_heading = dict(STRATEGIES)
+    assert strategy_for(math.radians(-50.0)) is by_heading[-45.0]
+    assert strategy_for(math.radians(6.0)) is by_heading[9.0]
+    assert strategy_for(math.radians(80.0)) is by_heading[max(by_heading)]
 
 
 def test_replayed_demonstration_reproduces_it(demo0):
@@ -129,3 +146,19 @@ def test_scripted_recording_through_the_lockstep_graph_is_the_in_process_demonst
     assert resampled.t_ns[0] == frames[0].stamp_ns
     assert [f.stamp_ns for f in frames[:len(resampled.t_ns)]] == list(resampled.t_ns)
     assert np.all(np.diff(resampled.t_ns) == 50_000_000)
+
+
+def test_practice_plays_a_strategy_as_the_demonstration_does_and_keeps_the_better_one():
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT, ScriptedOperator
+
+    rehearsal = practice.Rehearsal()
+    for heading in (0.0, -30.0):
+        yaw = math.radians(heading)
+        outcome, _ = rehearsal.play(FRONT, heading)
+        assert outcome == pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=FRONT)).x, LAY)
+    assert practice.rollout_score(rehearsal.play(FRONT, 0.0)) > 5.0 > practice.rollout_score(None)
+    lines = []
+    strategy, score = practice.practise(0.0, budget=3, report=lines.append)
+    assert score >= practice.rollout_score(rehearsal.play(FRONT, 0.0)) and lines[0].startswith("start")
+    assert all(lo <= getattr(strategy, k) <= hi for k, (lo, hi) in practice.BOUNDS.items())

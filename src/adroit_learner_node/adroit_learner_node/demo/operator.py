@@ -21,10 +21,12 @@ The strategy, in phases (times in s, see `Strategy`):
    keeps raising the tendon forces: thumb and fingers squeeze;
 4. lift: the wrist extends (WRJ0 < 0) and the tube comes up.
 
-Tuned by experiment against the MuJoCo driver (see docs/pickup.md): one
-strategy for headings in [-20, 7.5) deg and one with later curling and the
-wrist turned to its limit for [7.5, 17.5] deg. Outside about [-20, 17.5] deg
-the tube is lifted but not square to x, or knocked away: measured, not hidden.
+Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
+(found at 0 deg), `TURNED` (later curling, the wrist turned to its limit; found
+at 15 deg) and the strategies of `PRACTISED`, found by search at -63, -45,
+-27, -9, 9 and 27 deg; a heading gets the strategy practised nearest to it.
+Between and beyond them the tube is often lifted but not square to x, or
+knocked away: measured, not hidden.
 
 `demonstrate()` runs the operator through the teleop mapping on an in-process
 driver, exactly as the lockstep graph does, and returns a `DemoTrajectory`
@@ -92,14 +94,57 @@ TURNED = Strategy(wrist_dev=0.14, thumb_opp=0.79, thumb_flex=0.86, thumb_j1=0.18
                   thumb_s=2.03, curl_mcp=0.93, curl_pip=0.99, curl_start_s=2.0, curl_s=0.84,
                   wrist_flex=-0.02, spread=0.08)
 """Tube turned counter-clockwise: wrist turned toward it, thumb and curl later (found at 15 deg)."""
-STRATEGIES: tuple[tuple[float, Strategy], ...] = ((7.5, FRONT), (math.inf, TURNED))
-"""(upper heading bound in deg, strategy): the first whose bound exceeds the heading is used."""
+PRACTISED: tuple[tuple[float, Strategy], ...] = (
+    (-63.0, Strategy(
+        wrist_dev=-0.07203310685206055, thumb_opp=0.7066512385102444, thumb_flex=1.309,
+        thumb_j1=0.509295892434815, thumb_j0=-0.22479095207662356, thumb_s=0.6318886336155422,
+        curl_mcp=1.571, curl_pip=1.2755252309707836, curl_start_s=2.8383305704786164,
+        curl_s=2.4422612722019243, wrist_flex=0.1612022062727242, spread=-0.13073292007368933,
+        lift=-0.7452850273185664, lift_start_s=3.6369596449948633, lift_s=0.9911556231194719)),
+    (-45.0, Strategy(
+        wrist_dev=0.1616957574221798, thumb_opp=0.79, thumb_flex=0.8987241356639475,
+        thumb_j1=0.2666270138151345, thumb_j0=-0.2975045356922343, thumb_s=1.9009648832196624,
+        curl_mcp=0.5960843785422263, curl_pip=1.0631782277881, curl_start_s=1.9644878986524925,
+        curl_s=0.4189431339364481, wrist_flex=-0.09536191015410991, spread=0.3, lift=-0.3792207568700823,
+        lift_start_s=2.8938512882903797, lift_s=1.607533657372784)),
+    (-27.0, Strategy(
+        wrist_dev=0.175, thumb_opp=0.8129943185645511, thumb_flex=1.0660097622384805,
+        thumb_j1=0.4257133736959419, thumb_j0=-0.21767149640404407, thumb_s=1.7361003699293227,
+        curl_mcp=0.8122156337995968, curl_pip=0.9798759761283159, curl_start_s=2.0185437882107125,
+        curl_s=0.7678327788760997, wrist_flex=-0.02, spread=0.19506909103356607, lift=-0.6488045549764706,
+        lift_start_s=3.356422370190702, lift_s=1.6435776298092981)),
+    (-9.0, Strategy(
+        wrist_dev=0.15998094013399206, thumb_opp=0.831528296659967, thumb_flex=1.1577943144046339,
+        thumb_j1=0.21236604595773662, thumb_j0=-0.15248747575806676, thumb_s=2.1450774941976603,
+        curl_mcp=0.8584888065140568, curl_pip=0.9734503798787211, curl_start_s=2.207203403874771,
+        curl_s=1.4707125172899176, wrist_flex=-0.0172738574766229, spread=0.09851047980804438,
+        lift=-0.38448466970492456, lift_start_s=3.7615735431491917, lift_s=0.9535579039578865)),
+    (9.0, Strategy(
+        wrist_dev=0.014324557595828864, thumb_opp=0.9671522193243669, thumb_flex=1.3003375258486376,
+        thumb_j1=0.20321881852941498, thumb_j0=-0.011099487484642085, thumb_s=1.0178126350766354,
+        curl_mcp=1.265773321708959, curl_pip=1.4622635572493035, curl_start_s=1.1833921634364284,
+        curl_s=1.2126371223617824, wrist_flex=0.12916320293244415, spread=-0.00072206578676739,
+        lift=-0.5582655838588596, lift_start_s=4.0, lift_s=1.0)),
+    (27.0, Strategy(
+        wrist_dev=-0.3052237479780875, thumb_opp=0.8881405617808527, thumb_flex=1.018876696450572,
+        thumb_j1=-0.100350125145508, thumb_j0=-0.21431914217337558, thumb_s=0.3,
+        curl_mcp=1.4366136580450912, curl_pip=1.048510100959788, curl_start_s=1.9556178316297166,
+        curl_s=1.0528648547265946, wrist_flex=0.5621241142295563, spread=0.16279454218808126, lift=-0.785,
+        lift_start_s=4.0, lift_s=0.7123988883510787)),
+)
+"""Strategies practised at other headings (deg): found by a (1+1) evolution search over the
+`Strategy` parameters against the MuJoCo driver, scoring success, alignment and lift at the
+heading and, for -63, -45 and 27, at 3 deg either side of it (docs/pickup.md). The values are
+kept to full precision: contact makes the outcome sensitive to the last digits."""
+STRATEGIES: tuple[tuple[float, Strategy], ...] = tuple(sorted(((0.0, FRONT), (15.0, TURNED)) + PRACTISED))
+"""(heading in deg a strategy was practised at, strategy), by heading."""
 
 
 def strategy_for(object_yaw_rad: float) -> Strategy:
-    """The strategy a person would choose on seeing the tube at this heading."""
+    """The strategy a person would choose on seeing the tube at this heading: the one they
+    practised at the nearest heading (ties: the lower heading)."""
     deg = math.degrees(object_yaw_rad)
-    return next(s for bound, s in STRATEGIES if deg < bound)
+    return min(STRATEGIES, key=lambda entry: (abs(entry[0] - deg), entry[0]))[1]
 
 
 def _ramp(t: float, start: float, duration: float) -> float:

@@ -1,0 +1,150 @@
+"""Practice: search a scripted-operator `Strategy` for one tube heading.
+
+    python -m adroit_learner_node.demo.practice --heading -45 [--budget 600] [--offsets -3 0 3]
+
+How the strategies of `operator.PRACTISED` were found. A (1+1) evolution
+strategy: from the best of the starting strategies (`FRONT`, `TURNED` and any
+already in `STRATEGIES`), each candidate changes every parameter with
+probability 0.4 by a Gaussian step of its own scale (`STEP`), doubled in 15 % of
+the candidates and halved once a success is found, and is kept when it scores
+higher. A candidate is played open-loop through the teleop mapping on one
+in-process MuJoCo driver (as `demonstrate` does), at the heading plus each of
+`offsets`, and scored per rollout as
+
+    5 [success] - min(alignment error, 90 deg) / 20 deg
+      + (min end height + min(max centre height - 0.025, 0.1) / 2) / 0.06 - 0.5 [not stationary],
+
+averaged over the offsets: success dominates, and without it lifting and
+aligning the tube still count. It stops after `budget` candidates, or after half
+of them once the score exceeds 5.5. Like a person practising, it uses the sim
+to learn a strategy; the operator that plays it later sees only the heading.
+Contact makes the outcome sensitive to the last digits of the parameters, so a
+re-run finds a strategy of the same kind, not the same numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+
+import numpy as np
+
+from adroit_msgs_py import names
+from adroit_msgs_py.layout import HAND_OBJECT, JOINT_LIMITS
+from adroit_learner_node import pickup
+from adroit_learner_node.demo.operator import (CONTROL_PERIOD_S, FRONT, STRATEGIES, TURNED, ScriptedOperator,
+                                               Strategy, pickup_sim_params)
+
+STEP = dict(wrist_dev=0.15, thumb_opp=0.2, thumb_flex=0.2, thumb_j1=0.15, thumb_j0=0.15, thumb_s=0.4,
+            curl_mcp=0.2, curl_pip=0.2, curl_start_s=0.4, curl_s=0.3, wrist_flex=0.15, spread=0.1, lift=0.15,
+            lift_start_s=0.3, lift_s=0.3)
+"""Mutation scale of each `Strategy` parameter (rad or s)."""
+BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], thumb_flex=JOINT_LIMITS["THJ3"],
+              thumb_j1=JOINT_LIMITS["THJ1"], thumb_j0=JOINT_LIMITS["THJ0"], thumb_s=(0.3, 3.0),
+              curl_mcp=JOINT_LIMITS["FFJ2"], curl_pip=JOINT_LIMITS["FFJ1"], curl_start_s=(0.0, 3.0),
+              curl_s=(0.2, 2.5), wrist_flex=JOINT_LIMITS["WRJ0"], spread=(-0.3, 0.3), lift=JOINT_LIMITS["WRJ0"],
+              lift_start_s=(2.5, 4.0), lift_s=(0.5, 2.0))
+"""Range of each parameter: joint limits for angles; the lift ends by 5 s (the demo lasts 6 s)."""
+RESTING_HEIGHT_M = 0.025
+"""Height of the tube's centre lying on the table (its radius)."""
+
+
+class Rehearsal:
+    """Plays strategies at headings on one in-process driver and scores them."""
+
+    def __init__(self):
+        from adroit_learner_node.inprocess import sim_parameter_values
+        from adroit_policy_node.teleop import TeleopMapping
+        from adroit_sim_node import node_params
+        from adroit_sim_node.driver import resolve_driver
+        from adroit_sim_node.model import tendon_jacobian
+
+        self._values = lambda yaw: sim_parameter_values(pickup_sim_params(yaw))
+        self._initial = lambda yaw: node_params.initial_state(self._values(yaw), draw=0)
+        values = self._values(0.0)
+        self.driver = resolve_driver(values[names.PARAM_DRIVER])()
+        self.driver.configure(node_params.build_config(values))
+        self.driver.activate()
+        self.mapping = TeleopMapping(tendon_jacobian())
+        self.steps = round(CONTROL_PERIOD_S / self.driver.physics_dt_s)
+
+    def play(self, strategy: Strategy, heading_deg: float) -> tuple[pickup.PickupOutcome, float] | None:
+        """(outcome, highest centre height in m) of one rollout; None if the physics diverged."""
+        from adroit_sim_node.driver import SimulationUnstable
+
+        yaw = math.radians(heading_deg)
+        operator = ScriptedOperator(yaw, strategy=strategy)
+        self.driver.reset(self._initial(yaw))
+        reading = self.driver.read()
+        xs = [reading.state(HAND_OBJECT)]
+        for k in range(operator.steps):
+            self.driver.write(self.mapping.command(reading.q, operator.glove_at_step(k), reading.qdot))
+            try:
+                self.driver.step(self.steps)
+            except SimulationUnstable:
+                return None
+            reading = self.driver.read()
+            xs.append(reading.state(HAND_OBJECT))
+        xs = np.array(xs)
+        return pickup.evaluate(xs, HAND_OBJECT), float(xs[:, HAND_OBJECT.slice("obj_pos")][:, 2].max())
+
+    def score(self, strategy: Strategy, heading_deg: float, offsets=(0.0,)) -> float:
+        """The mean rollout score over `heading_deg + offsets` (module docstring)."""
+        return float(np.mean([rollout_score(self.play(strategy, heading_deg + o)) for o in offsets]))
+
+
+def rollout_score(result: tuple[pickup.PickupOutcome, float] | None) -> float:
+    """Score of one rollout (module docstring); -10 for diverged physics."""
+    if result is None:
+        return -10.0
+    outcome, z_max = result
+    height = min(outcome.end_heights_m) + 0.5 * min(z_max - RESTING_HEIGHT_M, 0.1)
+    return (5.0 * outcome.success - min(outcome.align_deg, 90.0) / 20.0 + height / 0.06
+            - 0.5 * (not outcome.stationary))
+
+
+def mutate(strategy: Strategy, rng: np.random.Generator, scale: float) -> Strategy:
+    values = {}
+    for name, value in dataclasses.asdict(strategy).items():
+        if rng.random() < 0.4:
+            value += scale * STEP[name] * rng.normal()
+        values[name] = float(np.clip(value, *BOUNDS[name]))
+    values["lift_s"] = min(values["lift_s"], 5.0 - values["lift_start_s"])
+    return Strategy(**values)
+
+
+def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), seed: int | None = None,
+             report=print) -> tuple[Strategy, float]:
+    """The best strategy found for `heading_deg` and its score (> 5: it succeeds at every offset)."""
+    rng = np.random.default_rng(int(abs(heading_deg) * 10) + 1 if seed is None else seed)
+    rehearsal = Rehearsal()
+    starts = [FRONT, TURNED] + [s for _, s in STRATEGIES if s not in (FRONT, TURNED)]
+    best, best_score = max(((s, rehearsal.score(s, heading_deg, offsets)) for s in starts), key=lambda p: p[1])
+    report(f"start: score {best_score:.2f}")
+    for n in range(1, budget + 1):
+        scale = (0.5 if best_score > 5.0 else 1.0) * (2.0 if rng.random() < 0.15 else 1.0)
+        candidate = mutate(best, rng, scale)
+        score = rehearsal.score(candidate, heading_deg, offsets)
+        if score > best_score:
+            best, best_score = candidate, score
+            report(f"candidate {n}: score {score:.2f}")
+        if best_score > 5.5 and n > budget // 2:
+            break
+    return best, best_score
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--heading", type=float, required=True, help="tube heading, deg")
+    parser.add_argument("--budget", type=int, default=600, help="candidates to try")
+    parser.add_argument("--offsets", type=float, nargs="+", default=[0.0], help="deg around the heading to score")
+    args = parser.parse_args(argv)
+    strategy, score = practise(args.heading, args.budget, tuple(args.offsets))
+    print(f"heading {args.heading:g} deg: score {score:.2f} ({'succeeds' if score > 5 else 'fails'})")
+    print(repr(strategy))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

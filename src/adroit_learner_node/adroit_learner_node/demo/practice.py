@@ -1,6 +1,7 @@
 """Practice: search a scripted-operator `Strategy` for one tube heading.
 
-    python -m adroit_learner_node.demo.practice --heading -45 [--budget 600] [--offsets -3 0 3]
+    python -m adroit_learner_node.demo.practice --heading -45 [--budget 600] [--offsets -6 0 6]
+        [--noise 0.01 --seeds 1]
 
 How the strategies of `operator.PRACTISED` were found. A (1+1) evolution
 strategy: from the best of the starting strategies (`FRONT`, `TURNED` and any
@@ -9,12 +10,13 @@ probability 0.4 by a Gaussian step of its own scale (`STEP`), doubled in 15 % of
 the candidates and halved once a success is found, and is kept when it scores
 higher. A candidate is played open-loop through the teleop mapping on one
 in-process MuJoCo driver (as `demonstrate` does), at the heading plus each of
-`offsets`, and scored per rollout as
+`offsets` and from each initial-state noise seed of `seeds` (noise fraction
+`noise`, as the evaluations use), and scored per rollout as
 
     5 [success] - min(alignment error, 90 deg) / 20 deg
       + (min end height + min(max centre height - 0.025, 0.1) / 2) / 0.06 - 0.5 [not stationary],
 
-averaged over the offsets: success dominates, and without it lifting and
+averaged over the rollouts: success dominates, and without it lifting and
 aligning the tube still count. It stops after `budget` candidates, or after half
 of them once the score exceeds 5.5. Like a person practising, it uses the sim
 to learn a strategy; the operator that plays it later sees only the heading.
@@ -60,22 +62,27 @@ class Rehearsal:
         from adroit_sim_node.driver import resolve_driver
         from adroit_sim_node.model import tendon_jacobian
 
-        self._values = lambda yaw: sim_parameter_values(pickup_sim_params(yaw))
-        self._initial = lambda yaw: node_params.initial_state(self._values(yaw), draw=0)
-        values = self._values(0.0)
+        from adroit_learner_node.sample_source import EpisodeRequest
+
+        def sim_values(yaw: float, seed: int = 0, noise: float = 0.0) -> dict:
+            return sim_parameter_values(pickup_sim_params(yaw), EpisodeRequest(0, 0.0, seed, noise, yaw))
+
+        self._initial = lambda yaw, seed, noise: node_params.initial_state(sim_values(yaw, seed, noise), draw=0)
+        values = sim_values(0.0)
         self.driver = resolve_driver(values[names.PARAM_DRIVER])()
         self.driver.configure(node_params.build_config(values))
         self.driver.activate()
         self.mapping = TeleopMapping(tendon_jacobian())
         self.steps = round(CONTROL_PERIOD_S / self.driver.physics_dt_s)
 
-    def play(self, strategy: Strategy, heading_deg: float) -> tuple[pickup.PickupOutcome, float] | None:
+    def play(self, strategy: Strategy, heading_deg: float, init_seed: int = 0,
+             init_noise: float = 0.0) -> tuple[pickup.PickupOutcome, float] | None:
         """(outcome, highest centre height in m) of one rollout; None if the physics diverged."""
         from adroit_sim_node.driver import SimulationUnstable
 
         yaw = math.radians(heading_deg)
         operator = ScriptedOperator(yaw, strategy=strategy)
-        self.driver.reset(self._initial(yaw))
+        self.driver.reset(self._initial(yaw, init_seed, init_noise))
         reading = self.driver.read()
         xs = [reading.state(HAND_OBJECT)]
         for k in range(operator.steps):
@@ -89,9 +96,11 @@ class Rehearsal:
         xs = np.array(xs)
         return pickup.evaluate(xs, HAND_OBJECT), float(xs[:, HAND_OBJECT.slice("obj_pos")][:, 2].max())
 
-    def score(self, strategy: Strategy, heading_deg: float, offsets=(0.0,)) -> float:
-        """The mean rollout score over `heading_deg + offsets` (module docstring)."""
-        return float(np.mean([rollout_score(self.play(strategy, heading_deg + o)) for o in offsets]))
+    def score(self, strategy: Strategy, heading_deg: float, offsets=(0.0,), noise: float = 0.0,
+              seeds=(0,)) -> float:
+        """The mean rollout score over `heading_deg + offsets` x `seeds` (module docstring)."""
+        return float(np.mean([rollout_score(self.play(strategy, heading_deg + o, seed, noise))
+                              for o in offsets for seed in seeds]))
 
 
 def rollout_score(result: tuple[pickup.PickupOutcome, float] | None) -> float:
@@ -114,21 +123,24 @@ def mutate(strategy: Strategy, rng: np.random.Generator, scale: float) -> Strate
     return Strategy(**values)
 
 
-def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), seed: int | None = None,
-             report=print) -> tuple[Strategy, float]:
-    """The best strategy found for `heading_deg` and its score (> 5: it succeeds at every offset)."""
+def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float = 0.0, seeds=(0,),
+             seed: int | None = None, report=print) -> tuple[Strategy, float]:
+    """The best strategy found for `heading_deg` and its score (> 5: it succeeds in every rollout)."""
     rng = np.random.default_rng(int(abs(heading_deg) * 10) + 1 if seed is None else seed)
     rehearsal = Rehearsal()
     starts = [FRONT, TURNED] + [s for _, s in STRATEGIES if s not in (FRONT, TURNED)]
-    best, best_score = max(((s, rehearsal.score(s, heading_deg, offsets)) for s in starts), key=lambda p: p[1])
+    def score(strategy: Strategy) -> float:
+        return rehearsal.score(strategy, heading_deg, offsets, noise, seeds)
+
+    best, best_score = max(((s, score(s)) for s in starts), key=lambda p: p[1])
     report(f"start: score {best_score:.2f}")
     for n in range(1, budget + 1):
         scale = (0.5 if best_score > 5.0 else 1.0) * (2.0 if rng.random() < 0.15 else 1.0)
         candidate = mutate(best, rng, scale)
-        score = rehearsal.score(candidate, heading_deg, offsets)
-        if score > best_score:
-            best, best_score = candidate, score
-            report(f"candidate {n}: score {score:.2f}")
+        value = score(candidate)
+        if value > best_score:
+            best, best_score = candidate, value
+            report(f"candidate {n}: score {value:.2f}")
         if best_score > 5.5 and n > budget // 2:
             break
     return best, best_score
@@ -139,8 +151,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--heading", type=float, required=True, help="tube heading, deg")
     parser.add_argument("--budget", type=int, default=600, help="candidates to try")
     parser.add_argument("--offsets", type=float, nargs="+", default=[0.0], help="deg around the heading to score")
+    parser.add_argument("--noise", type=float, default=0.0, help="initial-state noise fraction of the rollouts")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="initial-state seeds of the rollouts")
     args = parser.parse_args(argv)
-    strategy, score = practise(args.heading, args.budget, tuple(args.offsets))
+    strategy, score = practise(args.heading, args.budget, tuple(args.offsets), args.noise, tuple(args.seeds))
     print(f"heading {args.heading:g} deg: score {score:.2f} ({'succeeds' if score > 5 else 'fails'})")
     print(repr(strategy))
     return 0

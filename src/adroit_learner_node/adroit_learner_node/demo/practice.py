@@ -17,7 +17,10 @@ in-process MuJoCo driver (as `demonstrate` does), at the heading plus each of
       + (min end height + min(max centre height - 0.025, 0.1) / 2) / 0.06 - 0.5 [not stationary],
 
 averaged over the rollouts: success dominates, and without it lifting and
-aligning the tube still count. It stops after `budget` candidates, or after half
+aligning the tube still count. With ``replay`` the offsets and seeds score the
+open-loop replay of the demonstration's valve commands instead (what the
+generalisation study evaluates as figure 12a and what its learner starts from),
+and the demonstration itself at the heading is one more rollout. It stops after `budget` candidates, or after half
 of them once the score exceeds 5.5. Like a person practising, it uses the sim
 to learn a strategy; the operator that plays it later sees only the heading.
 Contact makes the outcome sensitive to the last digits of the parameters, so a
@@ -84,23 +87,51 @@ class Rehearsal:
         operator = ScriptedOperator(yaw, strategy=strategy)
         self.driver.reset(self._initial(yaw, init_seed, init_noise))
         reading = self.driver.read()
-        xs = [reading.state(HAND_OBJECT)]
+        xs, self.last_commands = [reading.state(HAND_OBJECT)], []
         for k in range(operator.steps):
-            self.driver.write(self.mapping.command(reading.q, operator.glove_at_step(k), reading.qdot))
+            self.last_commands.append(self.mapping.command(reading.q, operator.glove_at_step(k), reading.qdot))
+            self.driver.write(self.last_commands[-1])
             try:
                 self.driver.step(self.steps)
             except SimulationUnstable:
                 return None
             reading = self.driver.read()
             xs.append(reading.state(HAND_OBJECT))
+        return self._outcome(xs)
+
+    def replay(self, commands: list[np.ndarray], heading_deg: float, init_seed: int = 0,
+               init_noise: float = 0.0) -> tuple[pickup.PickupOutcome, float] | None:
+        """`play`'s result for the valve commands of a demonstration sent open-loop."""
+        from adroit_sim_node.driver import SimulationUnstable
+
+        self.driver.reset(self._initial(math.radians(heading_deg), init_seed, init_noise))
+        xs = [self.driver.read().state(HAND_OBJECT)]
+        for u in commands:
+            self.driver.write(u)
+            try:
+                self.driver.step(self.steps)
+            except SimulationUnstable:
+                return None
+            xs.append(self.driver.read().state(HAND_OBJECT))
+        return self._outcome(xs)
+
+    @staticmethod
+    def _outcome(xs: list[np.ndarray]) -> tuple[pickup.PickupOutcome, float]:
         xs = np.array(xs)
         return pickup.evaluate(xs, HAND_OBJECT), float(xs[:, HAND_OBJECT.slice("obj_pos")][:, 2].max())
 
     def score(self, strategy: Strategy, heading_deg: float, offsets=(0.0,), noise: float = 0.0,
-              seeds=(0,)) -> float:
+              seeds=(0,), replay: bool = False) -> float:
         """The mean rollout score over `heading_deg + offsets` x `seeds` (module docstring)."""
-        return float(np.mean([rollout_score(self.play(strategy, heading_deg + o, seed, noise))
-                              for o in offsets for seed in seeds]))
+        if not replay:
+            return float(np.mean([rollout_score(self.play(strategy, heading_deg + o, seed, noise))
+                                  for o in offsets for seed in seeds]))
+        demo = self.play(strategy, heading_deg)
+        if demo is None:
+            return rollout_score(None)
+        commands = list(self.last_commands)
+        return float(np.mean([rollout_score(demo)] + [rollout_score(self.replay(commands, heading_deg + o, seed, noise))
+                                                      for o in offsets for seed in seeds]))
 
 
 def rollout_score(result: tuple[pickup.PickupOutcome, float] | None) -> float:
@@ -124,13 +155,13 @@ def mutate(strategy: Strategy, rng: np.random.Generator, scale: float) -> Strate
 
 
 def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float = 0.0, seeds=(0,),
-             seed: int | None = None, report=print) -> tuple[Strategy, float]:
+             replay: bool = False, seed: int | None = None, report=print) -> tuple[Strategy, float]:
     """The best strategy found for `heading_deg` and its score (> 5: it succeeds in every rollout)."""
     rng = np.random.default_rng(int(abs(heading_deg) * 10) + 1 if seed is None else seed)
     rehearsal = Rehearsal()
     starts = [FRONT, TURNED] + [s for _, s in STRATEGIES if s not in (FRONT, TURNED)]
     def score(strategy: Strategy) -> float:
-        return rehearsal.score(strategy, heading_deg, offsets, noise, seeds)
+        return rehearsal.score(strategy, heading_deg, offsets, noise, seeds, replay)
 
     best, best_score = max(((s, score(s)) for s in starts), key=lambda p: p[1])
     report(f"start: score {best_score:.2f}")
@@ -153,8 +184,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--offsets", type=float, nargs="+", default=[0.0], help="deg around the heading to score")
     parser.add_argument("--noise", type=float, default=0.0, help="initial-state noise fraction of the rollouts")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="initial-state seeds of the rollouts")
+    parser.add_argument("--replay", action="store_true",
+                        help="score the open-loop replay of the demonstration at the offsets and seeds")
     args = parser.parse_args(argv)
-    strategy, score = practise(args.heading, args.budget, tuple(args.offsets), args.noise, tuple(args.seeds))
+    strategy, score = practise(args.heading, args.budget, tuple(args.offsets), args.noise, tuple(args.seeds),
+                               args.replay)
     print(f"heading {args.heading:g} deg: score {score:.2f} ({'succeeds' if score > 5 else 'fails'})")
     print(repr(strategy))
     return 0

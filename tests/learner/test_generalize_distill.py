@@ -120,3 +120,20 @@ def test_early_stopping_keeps_the_best_epoch():
     _, report = ds.distill(samples, [steady_policy(1)] * 6, LAY, config)
     assert report.best_val_loss == min(report.val_loss)
     assert len(report.val_loss) <= report.best_epoch + 1 + config.patience
+
+
+def test_networks_learn_from_the_episodes_that_pick_the_tube_up_unless_fewer_than_two_do():
+    from adroit_learner_node.generalize.study import select_samples
+
+    def episode(z: float, i: int) -> Sample:
+        states = np.zeros((7, LAY.dim))
+        states[:, LAY.slice("obj_pos")] = [0.01, 0.11, z]  # tube along x, at rest, centre at z
+        return Sample(states=states, actions=np.zeros((6, N_CYLINDERS)), stamps=np.arange(7) * 0.05,
+                      sample_id=f"s{i}")
+
+    lifted, resting = 0.10, 0.025
+    samples = [episode(z, i) for i, z in enumerate([lifted, resting, lifted, resting, lifted])]
+    assert select_samples(samples, "successful") == [0, 2, 4]
+    assert select_samples(samples, "all") == [0, 1, 2, 3, 4]
+    one = [episode(z, i) for i, z in enumerate([resting, lifted, resting])]
+    assert select_samples(one, "successful") == [0, 1, 2]  # the validation split needs two

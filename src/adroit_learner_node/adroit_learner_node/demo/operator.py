@@ -96,11 +96,11 @@ TURNED = Strategy(wrist_dev=0.14, thumb_opp=0.79, thumb_flex=0.86, thumb_j1=0.18
 """Tube turned counter-clockwise: wrist turned toward it, thumb and curl later (found at 15 deg)."""
 PRACTISED: tuple[tuple[float, Strategy], ...] = (
     (-63.0, Strategy(
-        wrist_dev=-0.07203310685206055, thumb_opp=0.7066512385102444, thumb_flex=1.309,
-        thumb_j1=0.509295892434815, thumb_j0=-0.22479095207662356, thumb_s=0.6318886336155422,
-        curl_mcp=1.571, curl_pip=1.2755252309707836, curl_start_s=2.8383305704786164,
-        curl_s=2.4422612722019243, wrist_flex=0.1612022062727242, spread=-0.13073292007368933,
-        lift=-0.7452850273185664, lift_start_s=3.6369596449948633, lift_s=0.9911556231194719)),
+        wrist_dev=-0.07782801652188887, thumb_opp=0.7066512385102444, thumb_flex=1.309,
+        thumb_j1=0.509295892434815, thumb_j0=-0.42811530410167453, thumb_s=0.3, curl_mcp=1.571,
+        curl_pip=1.2755252309707836, curl_start_s=2.8383305704786164, curl_s=2.4422612722019243,
+        wrist_flex=0.1612022062727242, spread=-0.15387646111676936, lift=-0.7386395792196647,
+        lift_start_s=3.6369596449948633, lift_s=0.9911556231194719)),
     (-45.0, Strategy(
         wrist_dev=0.1616957574221798, thumb_opp=0.79, thumb_flex=0.8987241356639475,
         thumb_j1=0.2666270138151345, thumb_j0=-0.2975045356922343, thumb_s=1.9009648832196624,
@@ -114,28 +114,29 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         curl_s=0.7678327788760997, wrist_flex=-0.02, spread=0.19506909103356607, lift=-0.6488045549764706,
         lift_start_s=3.356422370190702, lift_s=1.6435776298092981)),
     (-9.0, Strategy(
-        wrist_dev=0.15998094013399206, thumb_opp=0.831528296659967, thumb_flex=1.1577943144046339,
-        thumb_j1=0.21236604595773662, thumb_j0=-0.15248747575806676, thumb_s=2.1450774941976603,
-        curl_mcp=0.8584888065140568, curl_pip=0.9734503798787211, curl_start_s=2.207203403874771,
-        curl_s=1.4707125172899176, wrist_flex=-0.0172738574766229, spread=0.09851047980804438,
-        lift=-0.38448466970492456, lift_start_s=3.7615735431491917, lift_s=0.9535579039578865)),
+        wrist_dev=-0.015902473162373275, thumb_opp=0.8701733860970612, thumb_flex=1.309,
+        thumb_j1=0.11620239246906933, thumb_j0=-0.10242801713862601, thumb_s=1.196611942551431,
+        curl_mcp=0.9822882281628212, curl_pip=1.571, curl_start_s=1.6054117882947034,
+        curl_s=0.9764673509839435, wrist_flex=0.5220631140169315, spread=0.1383461632153279,
+        lift=-0.7845813820302274, lift_start_s=3.518703167300933, lift_s=0.8996230723544281)),
     (9.0, Strategy(
-        wrist_dev=0.014324557595828864, thumb_opp=0.9671522193243669, thumb_flex=1.3003375258486376,
-        thumb_j1=0.20321881852941498, thumb_j0=-0.011099487484642085, thumb_s=1.0178126350766354,
-        curl_mcp=1.265773321708959, curl_pip=1.4622635572493035, curl_start_s=1.1833921634364284,
-        curl_s=1.2126371223617824, wrist_flex=0.12916320293244415, spread=-0.00072206578676739,
-        lift=-0.5582655838588596, lift_start_s=4.0, lift_s=1.0)),
+        wrist_dev=0.175, thumb_opp=0.9039159684535161, thumb_flex=1.309, thumb_j1=0.524,
+        thumb_j0=-0.2942047724739979, thumb_s=1.7241438592888456, curl_mcp=0.7394350739164723,
+        curl_pip=1.031862644010067, curl_start_s=2.500654717786331, curl_s=1.191618347176256,
+        wrist_flex=0.057285397787934095, spread=0.2470346460342097, lift=-0.785,
+        lift_start_s=3.752210727435721, lift_s=0.8597228070688183)),
     (27.0, Strategy(
-        wrist_dev=-0.3052237479780875, thumb_opp=0.8881405617808527, thumb_flex=1.018876696450572,
-        thumb_j1=-0.100350125145508, thumb_j0=-0.21431914217337558, thumb_s=0.3,
-        curl_mcp=1.4366136580450912, curl_pip=1.048510100959788, curl_start_s=1.9556178316297166,
-        curl_s=1.0528648547265946, wrist_flex=0.5621241142295563, spread=0.16279454218808126, lift=-0.785,
-        lift_start_s=4.0, lift_s=0.7123988883510787)),
+        wrist_dev=0.175, thumb_opp=0.6318296417452053, thumb_flex=1.309, thumb_j1=0.47364234848854075,
+        thumb_j0=-0.1053988190331461, thumb_s=1.8320382800182893, curl_mcp=0.7291545236237149,
+        curl_pip=1.172467751493096, curl_start_s=0.9404022679646133, curl_s=1.1708158919946472,
+        wrist_flex=0.3809391919670806, spread=0.22406724326246408, lift=-0.6571050430282049,
+        lift_start_s=3.559491768915699, lift_s=1.440508231084301)),
 )
-"""Strategies practised at other headings (deg): found by a (1+1) evolution search over the
-`Strategy` parameters against the MuJoCo driver, scoring success, alignment and lift at the
-heading and, for -63, -45 and 27, at 3 deg either side of it (docs/pickup.md). The values are
-kept to full precision: contact makes the outcome sensitive to the last digits."""
+"""Strategies practised at other headings (deg), found by `adroit_learner_node.demo.practice`
+(a (1+1) evolution search over the `Strategy` parameters against the MuJoCo driver): first
+at the exact heading, then for robustness at nearby headings, and last scoring the open-loop
+replay of the demonstration with initial-state noise (docs/pickup.md). The values are kept
+to full precision: contact makes the outcome sensitive to the last digits."""
 STRATEGIES: tuple[tuple[float, Strategy], ...] = tuple(sorted(((0.0, FRONT), (15.0, TURNED)) + PRACTISED))
 """(heading in deg a strategy was practised at, strategy), by heading."""
 

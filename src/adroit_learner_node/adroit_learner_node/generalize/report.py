@@ -102,9 +102,24 @@ def training_section(study: Study, sections: list[str]) -> None:
     sections.append(
         "## Network training (paper section 8.4)\n\n"
         f"{study.s.nn_samples} samples of each local policy from its own initial state, with its exploration "
-        "noise; targets: the local controllers' mean actions at the visited states; "
+        f"noise; the networks learn from {used_episodes(reports, study.s.network_samples)}; "
+        "targets: the local controllers' mean actions at the visited states; "
         f"{int(round(100 * 0.15))} % of the trajectories held out; early stopping on the validation loss.\n\n"
         "![](figures/training.png)\n\n" + table)
+
+
+def used_episodes(reports: dict, mode: str) -> str:
+    """Which episodes the networks were trained on, in words, from their training reports."""
+    first = next(iter(reports.values()), {})
+    used, available = first.get("episodes_used"), first.get("episodes_available")
+    if used is None:
+        return "every episode"
+    if mode == "successful" and used < available:
+        return f"the {used} of {available} episodes that pick the tube up (`--network-samples successful`)"
+    if mode == "successful":
+        return (f"every episode ({available}: `--network-samples successful` leaves out none when all, "
+                "or fewer than two, pick the tube up)")
+    return f"all {available} episodes (`--network-samples all`)"
 
 
 def cross_validation(study: Study, sections: list[str], local_range: list[float], globals_: dict) -> dict:

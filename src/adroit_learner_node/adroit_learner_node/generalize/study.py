@@ -66,6 +66,10 @@ PAPER_NEAREST = 0.908
 """Paper figure 15: nearest-neighbour success on random rod orientations."""
 
 
+NETWORK_SAMPLES = ("successful", "all")
+"""Which episodes of the local policies the networks learn from (`StudySettings.network_samples`)."""
+
+
 @dataclass(frozen=True)
 class StudySettings:
     """Everything the study's results depend on (`workers` and `resume` excepted).
@@ -82,6 +86,12 @@ class StudySettings:
         caveat_noise: the randomised initial state of the caveat study (hand joints and
             pressures +- this fraction of their ranges; the sim also moves the tube by it).
         networks: the networks to distil; max_epochs bounds their training.
+        network_samples: "all" (default, as the paper: every episode of every local
+            policy) or "successful": only the episodes that pick the tube up (the
+            success rule), since a failing episode teaches a network to fail (the
+            paper trained its full-state network on 7 of its 10 conditions). If fewer
+            than two succeed, every episode is used. Measured on the default study:
+            no clear difference (docs/generalize.md).
         seed: study seed (0 <= seed < 1000).
         workers: processes; resume: continue in an existing `out`.
     """
@@ -99,6 +109,7 @@ class StudySettings:
     caveat_noise: float = 0.05
     networks: tuple[NetworkSpec, ...] = NETWORKS
     max_epochs: int = 60
+    network_samples: str = "all"
     seed: int = 0
     workers: int = field(default_factory=tr.default_workers, compare=False)
     resume: bool = field(default=False, compare=False)
@@ -108,6 +119,8 @@ class StudySettings:
             raise ValueError(f"--conditions in 1..100 and --span-deg in (0, 180] expected, got {self}")
         if min(self.iterations, self.samples, self.trials, self.nn_samples) < 1 or not 0 <= self.seed < 1000:
             raise ValueError("--iterations, --samples, --trials, --nn-samples >= 1 and 0 <= --seed < 1000 expected")
+        if self.network_samples not in NETWORK_SAMPLES:
+            raise ValueError(f"--network-samples: expected one of {NETWORK_SAMPLES}, got {self.network_samples!r}")
         if self.conditions * self.nn_samples < 2:
             raise ValueError("the validation split needs at least two training trajectories")
 
@@ -207,10 +220,24 @@ def train_job(job: dict) -> str:
         for s in load_samples(Path(sample_file)):
             samples.append(s)
             policies.append(local)
-    policy, report = distill(samples, policies, HAND_OBJECT, job["config"])
-    atomic_text(Path(job["report"]), json.dumps(report.to_dict(), indent=1, default=str) + "\n")
+    chosen = select_samples(samples, job.get("network_samples", "all"))
+    policy, report = distill([samples[i] for i in chosen], [policies[i] for i in chosen], HAND_OBJECT, job["config"])
+    record = {**report.to_dict(), "episodes_available": len(samples), "episodes_used": len(chosen),
+              "network_samples": job.get("network_samples", "all")}
+    atomic_text(Path(job["report"]), json.dumps(record, indent=1, default=str) + "\n")
     atomic_policy(Path(job["policy"]), policy)
     return job["policy"]
+
+
+def select_samples(samples: list, mode: str) -> list[int]:
+    """Indices of the episodes the networks learn from (see `StudySettings.network_samples`)."""
+    from adroit_learner_node import pickup
+
+    if mode == "all":
+        return list(range(len(samples)))
+    ok = [i for i, s in enumerate(samples) if pickup.evaluate(s.states, HAND_OBJECT).success]
+    # Two trajectories at least: the validation split holds one out.
+    return ok if len(ok) >= 2 else list(range(len(samples)))
 
 
 def load_samples(path: Path) -> list:
@@ -403,7 +430,8 @@ class Study:
     def networks(self, pool: tr.TrialPool, progress: Progress) -> None:
         data = [(str(self.path(i, "samples.npz")), str(self.path(i, "local.npz"))) for i in range(self.s.conditions)]
         jobs = [dict(data=data, config=self.distill_config(n), policy=str(self.net_policy(n.name)),
-                     report=str(self.out / "networks" / f"{n.name}.json")) for n in self.s.networks]
+                     report=str(self.out / "networks" / f"{n.name}.json"), network_samples=self.s.network_samples)
+                for n in self.s.networks]
         pending = [j for j in jobs if not (Path(j["policy"]).exists() and Path(j["report"]).exists())]
         progress.advance("network", len(jobs) - len(pending))
         pool.map(train_job, pending, lambda: progress.advance("network"))
@@ -518,6 +546,9 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nn-samples", type=int, default=d.nn_samples,
                         help="episodes of each local policy for the networks (default %(default)s)")
     parser.add_argument("--max-epochs", type=int, default=d.max_epochs, help="training bound (default %(default)s)")
+    parser.add_argument("--network-samples", choices=NETWORK_SAMPLES, default=d.network_samples,
+                        help="episodes the networks learn from: those that pick the tube up, or all "
+                             "(default %(default)s)")
     parser.add_argument("--horizon", type=int, default=None, help="episode steps (default: the demonstration's)")
     parser.add_argument("--workers", type=int, default=d.workers, help="processes (default: cores)")
     parser.add_argument("--seed", type=int, default=d.seed)
@@ -528,7 +559,7 @@ def run_generalize(args) -> int:
     settings = StudySettings(out=args.out, conditions=args.conditions, span_deg=args.span_deg,
                              iterations=args.iterations, samples=args.samples, trials=args.trials,
                              nn_samples=args.nn_samples, horizon=args.horizon, max_epochs=args.max_epochs,
-                             seed=args.seed, workers=args.workers, resume=args.resume)
+                             network_samples=args.network_samples, seed=args.seed, workers=args.workers, resume=args.resume)
     start = time.monotonic()
     summary = Study(settings).run()
     keys = ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",

@@ -93,11 +93,17 @@ def test_short_learning_from_the_demonstration_raises_the_lift(demo0, tmp_path):
 
     task = make_task("pickup", "demo", demo=demo0)
     config = pickup.learner_config()
+    # From the open-loop commands (the paper's initialisation) the noisy samples start low and rise.
     run = LearningRun(task, InProcessSampleSource(task.sim_params, task.layout), RunSettings(3, 5, 0, tmp_path),
-                      config, initial=pickup.demo_learner(config, task, demo0))
+                      config, initial=pickup.demo_learner(config, task, demo0, init="commands"))
     rows = run.run()
     assert rows[-1]["lift_height_m"] > rows[0]["lift_height_m"] + 0.01
     assert (tmp_path / "policy.npz").exists() and (tmp_path / "learning_curve.png").exists()
+    # From the teleop law (the default) the first samples already lift the tube, and learning keeps it.
+    run = LearningRun(task, InProcessSampleSource(task.sim_params, task.layout), RunSettings(3, 5, 0, tmp_path / "t"),
+                      config, initial=pickup.demo_learner(config, task, demo0))
+    rows = run.run()
+    assert rows[0]["success_rate"] >= 0.6 and rows[-1]["lift_height_m"] > 0.08
 
 
 def test_evaluation_is_deterministic_for_a_seed(demo0, tmp_path):
@@ -162,3 +168,25 @@ def test_practice_plays_a_strategy_as_the_demonstration_does_and_keeps_the_bette
     strategy, score = practice.practise(0.0, budget=3, report=lines.append)
     assert score >= practice.rollout_score(rehearsal.play(FRONT, 0.0)) and lines[0].startswith("start")
     assert all(lo <= getattr(strategy, k) <= hi for k, (lo, hi) in practice.BOUNDS.items())
+
+
+def test_the_teleop_controller_reproduces_the_demonstration_and_keeps_its_feedback(demo0):
+    """K x_t + k_t is the teleop command at every demonstrated state (so at the demonstration it
+    is the paper's initialisation), and it reacts to a state away from it."""
+    from adroit_policy_node.teleop import TeleopMapping
+    from adroit_sim_node.model import tendon_jacobian
+
+    T = demo0.T
+    ctrl = pickup.teleop_controller(demo0.glove[:T], LAY, 1e-5)
+    mean = np.einsum("tij,tj->ti", ctrl.K, demo0.x[:T]) + ctrl.k
+    np.testing.assert_allclose(np.clip(mean, -1, 1), demo0.u, atol=1e-12)
+    mapping = TeleopMapping(tendon_jacobian())
+    moved = demo0.x[40].copy()
+    moved[LAY.slice("q")] += 0.05
+    q, qdot = moved[LAY.slice("q")], moved[LAY.slice("qdot")]
+    np.testing.assert_allclose(np.clip(ctrl.K[40] @ moved + ctrl.k[40], -1, 1),
+                               mapping.command(q, demo0.glove[40], qdot), atol=1e-12)
+    assert not np.allclose(ctrl.K[40] @ moved + ctrl.k[40], demo0.u[40])
+    np.testing.assert_allclose(ctrl.cov[0], 1e-5 * np.eye(40))
+    with pytest.raises(ValueError, match="glove"):
+        pickup.teleop_controller(np.full((T, 24), np.nan), LAY, 1e-5)

@@ -178,13 +178,61 @@ def learner_config(base=None):
     return replace(base, init_policy=replace(base.init_policy, demo_variance=DEMO_VARIANCE))
 
 
-def demo_learner(config, task, demo):
-    """A `TrajectoryLearner` whose first controller is the demonstration's control trajectory
-    plus small noise (paper 7.4, `demo_controller`), trimmed to the task's horizon."""
+DEMO_INITS = ("teleop", "commands")
+"""How `demo_learner` builds the first controller from a demonstration."""
+
+
+def teleop_controller(glove: np.ndarray, layout, variance: float, mapping=None):
+    """The teleop law of the demonstration as a time-varying linear-Gaussian controller.
+
+    The teleop (paper eq. 2 with its velocity term) is linear in the state before its
+    clip to [-1, 1], which the controller applies to every command anyway:
+
+        u_t = g J (q_t - q^c_t + d qdot_t)  =  K x_t + k_t,
+        K[:, q] = g J,  K[:, qdot] = g d J,  k_t = -g J q^c_t,
+
+    with the glove trajectory q^c_t (T, 24). Along the demonstrated states its mean is the
+    demonstration's commands (the paper's initialisation); away from them it keeps the
+    operator's corrections, where replaying the commands open-loop does not.
+    """
+    from adroit_learner_node.algorithm.lqg import LinearGaussianController
+    from adroit_msgs_py.layout import N_CYLINDERS
+    from adroit_policy_node.teleop import TeleopMapping
+    from adroit_sim_node.model import tendon_jacobian
+
+    mapping = mapping or TeleopMapping(tendon_jacobian())
+    glove = np.asarray(glove, float)
+    if glove.ndim != 2 or glove.shape[1] != mapping.jacobian.shape[1] or not np.all(np.isfinite(glove)):
+        raise ValueError(f"glove: expected a finite (T, {mapping.jacobian.shape[1]}) array, got {glove.shape}")
+    T, gj = len(glove), mapping.gain * mapping.jacobian
+    K = np.zeros((T, N_CYLINDERS, layout.dim))
+    K[:, :, layout.slice("q")] = gj
+    K[:, :, layout.slice("qdot")] = mapping.damping_s * gj
+    k = -np.einsum("ij,tj->ti", gj, glove)
+    cov = np.broadcast_to(variance * np.eye(N_CYLINDERS), (T, N_CYLINDERS, N_CYLINDERS)).copy()
+    return LinearGaussianController.from_covariance(K, k, cov)
+
+
+def demo_learner(config, task, demo, init: str = "teleop"):
+    """A `TrajectoryLearner` whose first controller comes from the demonstration, trimmed to
+    the task's horizon, with covariance ``demo_variance`` I:
+
+    * ``teleop`` (default, when the demonstration has its glove trajectory): the teleop law
+      that produced it (`teleop_controller`). Its replay keeps the operator's feedback: at
+      -27 and -45 deg it lifted the tube in 30 and 26 of 40 trials of its +-9 deg cell,
+      against 3 and 0 for the open-loop commands (docs/pickup.md);
+    * ``commands``: the demonstration's control trajectory (paper 7.4, `demo_controller`),
+      also used when the demonstration has no glove trajectory.
+    """
     from adroit_learner_node.algorithm.init_policy import demo_controller
     from adroit_learner_node.algorithm.iteration import TrajectoryLearner
     from adroit_msgs_py.layout import N_CYLINDERS
 
-    u = np.asarray(demo.u)[:task.horizon]
-    initial = demo_controller(u, task.layout.dim, config.init_policy)
+    if init not in DEMO_INITS:
+        raise ValueError(f"init: expected one of {DEMO_INITS}, got {init!r}")
+    if init == "teleop" and demo.glove is not None:
+        initial = teleop_controller(np.asarray(demo.glove)[:task.horizon], task.layout,
+                                    config.init_policy.demo_variance)
+    else:
+        initial = demo_controller(np.asarray(demo.u)[:task.horizon], task.layout.dim, config.init_policy)
     return TrajectoryLearner(config, task.cost, task.horizon, task.layout.dim, N_CYLINDERS, initial=initial)

@@ -56,11 +56,12 @@ class TrialSpec:
 
 
 def save_demo(path: Path, demo) -> Path:
-    """Write a `DemoTrajectory` atomically as ``.npz`` (x, u, q_hat, dt, yaw)."""
+    """Write a `DemoTrajectory` atomically as ``.npz`` (x, u, q_hat, dt, yaw and, if any, glove)."""
     from adroit_learner_node.outputs import atomic_save_npz
 
+    glove = {} if demo.glove is None else {"glove": np.asarray(demo.glove)}
     atomic_save_npz(path, {"x": demo.x, "u": demo.u, "q_hat": demo.q_hat, "dt": np.array(demo.dt),
-                           "object_yaw_rad": np.array(demo.object_yaw_rad)})
+                           "object_yaw_rad": np.array(demo.object_yaw_rad), **glove})
     return path
 
 
@@ -71,7 +72,7 @@ def load_demo_npz(path: Path):
 
     a = load_npz(Path(path))
     return DemoTrajectory(x=a["x"], u=a["u"], q_hat=a["q_hat"], dt=float(a["dt"]),
-                          object_yaw_rad=float(a["object_yaw_rad"]), source=str(path))
+                          object_yaw_rad=float(a["object_yaw_rad"]), glove=a.get("glove"), source=str(path))
 
 
 _WORKER: dict = {}

@@ -272,7 +272,17 @@ def demonstrate(object_yaw_rad: float, operator: ScriptedOperator | None = None,
     driver.configure(node_params.build_config(values))
     driver.activate()
     driver.reset(node_params.initial_state(values, draw=0))
-    mapping = TeleopMapping(tendon_jacobian())
+    try:
+        return play_demonstration(driver, operator, TeleopMapping(tendon_jacobian()), object_yaw_rad)
+    finally:
+        driver.deactivate()
+
+
+def play_demonstration(driver, operator: ScriptedOperator, mapping, object_yaw_rad: float) -> DemoTrajectory:
+    """`operator` played through the teleop `mapping` on an active `driver`, from the state
+    it was reset to: step k records the frame x_k and the glove angles q^c(t_k), and holds
+    u_k = mapping(q_k, q^c(t_k), qdot_k) for one control period. `SimulationUnstable`
+    propagates."""
     steps = round(CONTROL_PERIOD_S / driver.physics_dt_s)
     xs, us, gloves = [], [], []
     reading = driver.read()
@@ -285,7 +295,6 @@ def demonstrate(object_yaw_rad: float, operator: ScriptedOperator | None = None,
         driver.write(us[-1])
         driver.step(steps)
         reading = driver.read()
-    driver.deactivate()
     x = np.array(xs)
     return DemoTrajectory(x=x, u=np.array(us), q_hat=x[:, HAND_OBJECT.slice("q")].copy(),
                           dt=CONTROL_PERIOD_S, object_yaw_rad=float(object_yaw_rad), glove=np.array(gloves))

@@ -35,11 +35,10 @@ import math
 
 import numpy as np
 
-from adroit_msgs_py import names
 from adroit_msgs_py.layout import HAND_OBJECT, JOINT_LIMITS
 from adroit_learner_node import pickup
-from adroit_learner_node.demo.operator import (CONTROL_PERIOD_S, FRONT, STRATEGIES, TURNED, ScriptedOperator,
-                                               Strategy, pickup_sim_params)
+from adroit_learner_node.demo.operator import (FRONT, STRATEGIES, TURNED, DemoTrajectory, ScriptedOperator,
+                                               Strategy, pickup_sim_params, play_demonstration)
 
 STEP = dict(wrist_dev=0.15, thumb_opp=0.2, thumb_flex=0.2, thumb_j1=0.15, thumb_j0=0.15, thumb_s=0.4,
             curl_mcp=0.2, curl_pip=0.2, curl_start_s=0.4, curl_s=0.3, wrist_flex=0.15, spread=0.1, lift=0.15,
@@ -56,69 +55,61 @@ RESTING_HEIGHT_M = 0.025
 
 
 class Rehearsal:
-    """Plays strategies at headings on one in-process driver and scores them."""
+    """Plays strategies at headings on one in-process driver and scores them.
+
+    The driver and its resets are an `InProcessSampleSource`'s; a strategy is played by
+    `operator.play_demonstration` (as `demonstrate` plays it) and its demonstration is
+    replayed open-loop by the source itself (as the generalisation study evaluates it).
+    """
 
     def __init__(self):
-        from adroit_learner_node.inprocess import sim_parameter_values
+        from adroit_learner_node.inprocess import InProcessSampleSource
         from adroit_policy_node.teleop import TeleopMapping
-        from adroit_sim_node import node_params
-        from adroit_sim_node.driver import resolve_driver
         from adroit_sim_node.model import tendon_jacobian
 
+        self.source = InProcessSampleSource(pickup_sim_params(0.0), HAND_OBJECT)
+        self.mapping = TeleopMapping(tendon_jacobian())
+
+    @staticmethod
+    def request(heading_deg: float, init_seed: int, init_noise: float):
+        """The episode request of a rollout: no exploration noise, the given initial state."""
         from adroit_learner_node.sample_source import EpisodeRequest
 
-        def sim_values(yaw: float, seed: int = 0, noise: float = 0.0) -> dict:
-            return sim_parameter_values(pickup_sim_params(yaw), EpisodeRequest(0, 0.0, seed, noise, yaw))
+        return EpisodeRequest(0, 0.0, init_seed, init_noise, math.radians(heading_deg))
 
-        self._initial = lambda yaw, seed, noise: node_params.initial_state(sim_values(yaw, seed, noise), draw=0)
-        values = sim_values(0.0)
-        self.driver = resolve_driver(values[names.PARAM_DRIVER])()
-        self.driver.configure(node_params.build_config(values))
-        self.driver.activate()
-        self.mapping = TeleopMapping(tendon_jacobian())
-        self.steps = round(CONTROL_PERIOD_S / self.driver.physics_dt_s)
+    def demonstration(self, strategy: Strategy, heading_deg: float, init_seed: int = 0,
+                      init_noise: float = 0.0) -> DemoTrajectory | None:
+        """The strategy's demonstration at the heading; None if the physics diverged."""
+        from adroit_learner_node.inprocess import sim_parameter_values
+        from adroit_sim_node import node_params
+        from adroit_sim_node.driver import SimulationUnstable
+
+        request = self.request(heading_deg, init_seed, init_noise)
+        values = sim_parameter_values(self.source.sim_params, request)
+        self.source.driver.reset(node_params.initial_state(values, draw=0))
+        operator = ScriptedOperator(request.object_yaw_rad, strategy=strategy)
+        try:
+            return play_demonstration(self.source.driver, operator, self.mapping, request.object_yaw_rad)
+        except SimulationUnstable:
+            return None
 
     def play(self, strategy: Strategy, heading_deg: float, init_seed: int = 0,
              init_noise: float = 0.0) -> tuple[pickup.PickupOutcome, float] | None:
         """(outcome, highest centre height in m) of one rollout; None if the physics diverged."""
-        from adroit_sim_node.driver import SimulationUnstable
+        demo = self.demonstration(strategy, heading_deg, init_seed, init_noise)
+        return None if demo is None else outcome_of(demo.x)
 
-        yaw = math.radians(heading_deg)
-        operator = ScriptedOperator(yaw, strategy=strategy)
-        self.driver.reset(self._initial(yaw, init_seed, init_noise))
-        reading = self.driver.read()
-        xs, self.last_commands = [reading.state(HAND_OBJECT)], []
-        for k in range(operator.steps):
-            self.last_commands.append(self.mapping.command(reading.q, operator.glove_at_step(k), reading.qdot))
-            self.driver.write(self.last_commands[-1])
-            try:
-                self.driver.step(self.steps)
-            except SimulationUnstable:
-                return None
-            reading = self.driver.read()
-            xs.append(reading.state(HAND_OBJECT))
-        return self._outcome(xs)
-
-    def replay(self, commands: list[np.ndarray], heading_deg: float, init_seed: int = 0,
+    def replay(self, demo: DemoTrajectory, heading_deg: float, init_seed: int = 0,
                init_noise: float = 0.0) -> tuple[pickup.PickupOutcome, float] | None:
-        """`play`'s result for the valve commands of a demonstration sent open-loop."""
+        """`play`'s result for `demo`'s valve commands sent open-loop (`replay_policy`)."""
+        from adroit_learner_node.demo.replay import replay_policy
         from adroit_sim_node.driver import SimulationUnstable
 
-        self.driver.reset(self._initial(math.radians(heading_deg), init_seed, init_noise))
-        xs = [self.driver.read().state(HAND_OBJECT)]
-        for u in commands:
-            self.driver.write(u)
-            try:
-                self.driver.step(self.steps)
-            except SimulationUnstable:
-                return None
-            xs.append(self.driver.read().state(HAND_OBJECT))
-        return self._outcome(xs)
-
-    @staticmethod
-    def _outcome(xs: list[np.ndarray]) -> tuple[pickup.PickupOutcome, float]:
-        xs = np.array(xs)
-        return pickup.evaluate(xs, HAND_OBJECT), float(xs[:, HAND_OBJECT.slice("obj_pos")][:, 2].max())
+        try:
+            sample = self.source.run(replay_policy(demo), self.request(heading_deg, init_seed, init_noise))
+        except SimulationUnstable:
+            return None
+        return outcome_of(sample.states)
 
     def score(self, strategy: Strategy, heading_deg: float, offsets=(0.0,), noise: float = 0.0,
               seeds=(0,), replay: bool = False) -> float:
@@ -126,12 +117,17 @@ class Rehearsal:
         if not replay:
             return float(np.mean([rollout_score(self.play(strategy, heading_deg + o, seed, noise))
                                   for o in offsets for seed in seeds]))
-        demo = self.play(strategy, heading_deg)
+        demo = self.demonstration(strategy, heading_deg)
         if demo is None:
             return rollout_score(None)
-        commands = list(self.last_commands)
-        return float(np.mean([rollout_score(demo)] + [rollout_score(self.replay(commands, heading_deg + o, seed, noise))
-                                                      for o in offsets for seed in seeds]))
+        return float(np.mean([rollout_score(outcome_of(demo.x))] + [
+            rollout_score(self.replay(demo, heading_deg + o, seed, noise)) for o in offsets for seed in seeds]))
+
+
+def outcome_of(states: np.ndarray) -> tuple[pickup.PickupOutcome, float]:
+    """The success rule's outcome of (T+1, 100) states, and the tube centre's highest height, m."""
+    states = np.asarray(states)
+    return pickup.evaluate(states, HAND_OBJECT), float(states[:, HAND_OBJECT.slice("obj_pos")][:, 2].max())
 
 
 def rollout_score(result: tuple[pickup.PickupOutcome, float] | None) -> float:

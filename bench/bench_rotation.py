@@ -2,9 +2,9 @@
 
     python bench/bench_rotation.py [--variants cw ccw] [--seeds 0 1 2 3 4] [--iterations 15] [--out DIR]
 
-Each run is `LearningRun` on `make_task("rotation", V)` with the shipped rotation
-configuration (`task_config("rotation")`), 5 samples per iteration, through
-`InProcessSampleSource` (the same samples the ROS graph produces for the same
+Each run is `studies.learn_job`: `LearningRun` on `make_task("rotation", V)` with the
+shipped rotation configuration (`task_config("rotation")`), 5 samples per iteration, σ = 2,
+through `InProcessSampleSource` (the same samples the ROS graph produces for the same
 policy). Runs go to one spawned process per core. Per run it prints the success
 rate, the mean final angle error (deg) and the drops of every iteration; the
 summary counts the runs whose last iteration has at least 4 of 5 successes.
@@ -13,7 +13,6 @@ summary counts the runs whose last iteration has at least 4 of 5 successes.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -22,19 +21,13 @@ from adroit_learner_node.parallel import process_pool, worker_count
 
 
 def learn(variant: str, seed: int, iterations: int, out: str) -> dict:
-    from adroit_learner_node.inprocess import InProcessSampleSource
-    from adroit_learner_node.run import LearningRun, RunSettings
-    from adroit_learner_node.tasks import make_task, task_config
+    from adroit_learner_node.studies import learn_job
+    from adroit_learner_node.tasks import task_config
 
-    task = make_task("rotation", variant)
-    run_dir = Path(out) / f"{variant}-seed{seed}"
     started = time.perf_counter()
-    source = InProcessSampleSource(task.sim_params, task.layout)
-    try:
-        LearningRun(task, source, RunSettings(iterations, 5, seed, run_dir), task_config("rotation")).run()
-    finally:
-        source.close()
-    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    rows = learn_job(dict(task="rotation", variant=variant, options={}, iterations=iterations, samples=5,
+                          seed=seed, out=str(Path(out) / f"{variant}-seed{seed}"), sigma=2.0,
+                          config=task_config("rotation")))
     return {"variant": variant, "seed": seed, "wall_s": time.perf_counter() - started,
             "success": [r["success_rate"] for r in rows], "error": [r["final_object_angle_error_deg"] for r in rows],
             "dropped": [r["dropped"] for r in rows]}
@@ -45,7 +38,8 @@ def main() -> None:
     parser.add_argument("--variants", nargs="+", default=["cw", "ccw"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--iterations", type=int, default=15)
-    parser.add_argument("--out", default=None, help="run directories (default: a temporary directory)")
+    parser.add_argument("--out", default=None,
+                        help="run directories (default: a temporary directory; runs already there are resumed)")
     args = parser.parse_args()
     out = args.out or tempfile.mkdtemp(prefix="bench_rotation_")
     jobs = [(v, s) for v in args.variants for s in args.seeds]

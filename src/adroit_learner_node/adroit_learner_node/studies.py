@@ -34,8 +34,9 @@ TEST_SEED_BASE = 900_000
 """Initial-state seeds of test trials, apart from every training seed."""
 
 
-def _learn(job: dict) -> list[dict]:
-    """One learning run in a worker process; returns its metrics rows."""
+def learn_job(job: dict) -> list[dict]:
+    """One in-process learning run (a worker process's job: task, variant, options, iterations,
+    samples, seed, out, sigma, config); returns its metrics rows."""
     task = make_task(job["task"], job["variant"], **job["options"])
     source = InProcessSampleSource(task.sim_params, task.layout)
     settings = RunSettings(job["iterations"], job["samples"], job["seed"], Path(job["out"]),
@@ -52,7 +53,7 @@ def smoothing_study(task: str, variant: str | None, sigmas: list[float], iterati
     jobs = [dict(task=task, variant=variant, options=options or {}, iterations=iterations, samples=samples,
                  seed=seed, out=str(out / f"sigma_{s:g}"), sigma=float(s), config=config) for s in sigmas]
     with process_pool(worker_count(len(jobs))) as pool:
-        curves = {s: [r["cost_mean"] for r in rows] for s, rows in zip(sigmas, pool.map(_learn, jobs))}
+        curves = {s: [r["cost_mean"] for r in rows] for s, rows in zip(sigmas, pool.map(learn_job, jobs))}
     summary = {"task": task, "variant": variant, "iterations": iterations, "samples": samples,
                "cost_mean_by_sigma": {f"{s:g}": c for s, c in curves.items()}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -120,7 +121,7 @@ def robustness_study(task: str, variant: str | None, levels: list[float], trials
     runs = {"with delayed robustification": dict(base, out=str(out / "robustified"), config=robust),
             "without (same initial state)": dict(base, out=str(out / "plain"), config=plain)}
     with process_pool(worker_count(2)) as pool:
-        list(pool.map(_learn, runs.values()))
+        list(pool.map(learn_job, runs.values()))
         tests = [dict(task=task, variant=variant, options=options or {}, label=label, level=level, trials=trials,
                       policy=str(Path(job["out"]) / "policy.npz")) for label, job in runs.items() for level in levels]
         results = list(pool.map(_test, tests))

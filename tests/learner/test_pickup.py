@@ -190,3 +190,31 @@ def test_the_teleop_controller_reproduces_the_demonstration_and_keeps_its_feedba
     np.testing.assert_allclose(ctrl.cov[0], 1e-5 * np.eye(40))
     with pytest.raises(ValueError, match="glove"):
         pickup.teleop_controller(np.full((T, 24), np.nan), LAY, 1e-5)
+
+
+def test_a_turn_moves_the_wrist_after_the_grasp_and_practice_keeps_it_within_the_joint():
+    """`Strategy.turn` adds a WRJ1 change over [turn_start_s, turn_start_s + turn_s] and nothing
+    else; mutations and turned starts keep the wrist's final target within WRJ1's limits."""
+    import dataclasses
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT, STRATEGIES, ScriptedOperator
+    from adroit_msgs_py.layout import JOINT_LIMITS, JOINT_NAMES
+
+    wr = JOINT_NAMES.index("WRJ1")
+    base = dataclasses.replace(FRONT, wrist_dev=-0.5)
+    turned = dataclasses.replace(base, turn=0.6, turn_start_s=3.0, turn_s=1.0)
+    a, b = ScriptedOperator(0.0, strategy=base), ScriptedOperator(0.0, strategy=turned)
+    for t, expected in ((0.5, -0.25), (2.9, -0.5), (3.5, -0.2), (4.0, 0.1), (5.5, 0.1)):
+        assert b.glove(t)[wr] == pytest.approx(expected)
+        other = np.delete(np.arange(24), wr)
+        assert np.array_equal(a.glove(t)[other], b.glove(t)[other])
+    lo, hi = JOINT_LIMITS["WRJ1"]
+    starts = practice.turned_starts([s for _, s in STRATEGIES], 0.69)
+    assert all(s.wrist_dev == lo and lo <= s.wrist_dev + s.turn <= hi and s.turn > 0.6 for s in starts)
+    rng = np.random.default_rng(0)
+    for s in starts + practice.turned_starts([FRONT], -0.69):
+        for _ in range(20):
+            m = practice.mutate(s, rng, 2.0)
+            assert lo - 1e-12 <= m.wrist_dev + m.turn <= hi + 1e-12
+            assert m.turn_start_s + m.turn_s <= 5.0 + 1e-12 and m.turn_s >= practice.BOUNDS["turn_s"][0]

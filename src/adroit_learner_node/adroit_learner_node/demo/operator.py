@@ -19,12 +19,18 @@ The strategy, in phases (times in s, see `Strategy`):
    the wrist flexes a little (WRJ0 > 0) to keep the palm over it;
 3. squeeze: the targets lie inside the tube, so the teleop's integral action
    keeps raising the tendon forces: thumb and fingers squeeze;
-4. lift: the wrist extends (WRJ0 < 0) and the tube comes up.
+4. lift: the wrist extends (WRJ0 < 0) and the tube comes up;
+5. turn (some strategies): while lifting, the wrist's deviation (WRJ1) turns the
+   palm, and the tube it holds, toward x. The knuckle line can only face -32 deg
+   to +3.5 deg (WRJ1's range), so a tube turned further is grasped at an angle
+   and turned after the grasp: the reorientation of the paper's figure 10.
 
 Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
 (found at 0 deg), `TURNED` (later curling, the wrist turned to its limit; found
-at 15 deg) and the strategies of `PRACTISED`, found by search at -63, -45,
--27, -9, 9 and 27 deg; a heading gets the strategy practised nearest to it.
+at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
+-27, -9, 9 and 27 deg (those at -81 and -63 grasp with the wrist turned clockwise
+and turn the tube back while lifting); a heading gets the strategy practised
+nearest to it.
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 
@@ -69,6 +75,10 @@ class Strategy:
         spread: finger abduction (J3 magnitude, see `SPREAD_SIGN`), reached at 1 s.
         lift: WRJ0 at the end of the lift (negative = extension, lifts the hand).
         lift_start_s, lift_s: when the lift starts and how long it takes.
+        turn: change of WRJ1 after the grasp (the reorientation of the paper's figure 10:
+            the hand turns the tube it holds about the palm normal, toward x), rad;
+            0 = none (the strategies found before it had none).
+        turn_start_s, turn_s: when the turn starts and how long it takes.
     """
 
     wrist_dev: float = 0.0
@@ -86,6 +96,9 @@ class Strategy:
     lift: float = -0.6
     lift_start_s: float = 3.5
     lift_s: float = 1.5
+    turn: float = 0.0
+    turn_start_s: float = 3.5
+    turn_s: float = 1.0
 
 
 FRONT = Strategy()
@@ -95,12 +108,19 @@ TURNED = Strategy(wrist_dev=0.14, thumb_opp=0.79, thumb_flex=0.86, thumb_j1=0.18
                   wrist_flex=-0.02, spread=0.08)
 """Tube turned counter-clockwise: wrist turned toward it, thumb and curl later (found at 15 deg)."""
 PRACTISED: tuple[tuple[float, Strategy], ...] = (
+    (-81.0, Strategy(
+        wrist_dev=-0.524, thumb_opp=0.6700147495169967, thumb_flex=1.0389385846924228,
+        thumb_j1=-0.05089524074498829, thumb_j0=-0.5079172792912429, thumb_s=2.1774429886630715,
+        curl_mcp=0.7856288227137569, curl_pip=1.571, curl_start_s=0.05803742608500796,
+        curl_s=1.1622463574423343, wrist_flex=0.008578324916868288, spread=0.10738089969615336, lift=-0.785,
+        lift_start_s=2.7392969585528095, lift_s=1.1730109127777786, turn=0.6325339061637137,
+        turn_start_s=3.8608089334121427, turn_s=0.7924821228097837)),
     (-63.0, Strategy(
-        wrist_dev=-0.07782801652188887, thumb_opp=0.7066512385102444, thumb_flex=1.309,
-        thumb_j1=0.509295892434815, thumb_j0=-0.42811530410167453, thumb_s=0.3, curl_mcp=1.571,
-        curl_pip=1.2755252309707836, curl_start_s=2.8383305704786164, curl_s=2.4422612722019243,
-        wrist_flex=0.1612022062727242, spread=-0.15387646111676936, lift=-0.7386395792196647,
-        lift_start_s=3.6369596449948633, lift_s=0.9911556231194719)),
+        wrist_dev=-0.2684503154488498, thumb_opp=0.8004725949943708, thumb_flex=1.2106287967724527,
+        thumb_j1=0.524, thumb_j0=-0.22696868698930947, thumb_s=0.7047385654379724, curl_mcp=0.5750376200108207,
+        curl_pip=1.4182070161291833, curl_start_s=3.0, curl_s=2.301038550789399, wrist_flex=0.5324894403915842,
+        spread=0.1429251555162248, lift=-0.785, lift_start_s=3.8150202103668316, lift_s=0.656663526385493,
+        turn=0.4434503154488498, turn_start_s=3.3689996043177275, turn_s=1.5693614222280639)),
     (-45.0, Strategy(
         wrist_dev=0.1616957574221798, thumb_opp=0.79, thumb_flex=0.8987241356639475,
         thumb_j1=0.2666270138151345, thumb_j0=-0.2975045356922343, thumb_s=1.9009648832196624,
@@ -191,7 +211,8 @@ class ScriptedOperator:
         curl = _ramp(t_s, s.curl_start_s, s.curl_s)
         lift = _ramp(t_s, s.lift_start_s, s.lift_s)
         early = _ramp(t_s, 0.0, 1.0)
-        angles = {"WRJ1": s.wrist_dev * early,
+        turn = _ramp(t_s, s.turn_start_s, s.turn_s)
+        angles = {"WRJ1": s.wrist_dev * early + s.turn * turn,
                   "WRJ0": s.wrist_flex * curl * (1 - lift) + s.lift * lift,
                   "THJ4": s.thumb_opp * thumb, "THJ3": s.thumb_flex * thumb,
                   "THJ1": s.thumb_j1 * thumb, "THJ0": s.thumb_j0 * thumb}

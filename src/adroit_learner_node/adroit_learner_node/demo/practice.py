@@ -1,11 +1,12 @@
 """Practice: search a scripted-operator `Strategy` for one tube heading.
 
     python -m adroit_learner_node.demo.practice --heading -45 [--budget 600] [--offsets -6 0 6]
-        [--noise 0.01 --seeds 1]
+        [--noise 0.01 --seeds 1] [--turn 0.69] [--seed S]
 
 How the strategies of `operator.PRACTISED` were found. A (1+1) evolution
 strategy: from the best of the starting strategies (`FRONT`, `TURNED` and any
-already in `STRATEGIES`), each candidate changes every parameter with
+already in `STRATEGIES`; with ``--turn``, also each of them grasping with the
+wrist at a limit and turning by that much while lifting), each candidate changes every parameter with
 probability 0.4 by a Gaussian step of its own scale (`STEP`), doubled in 15 % of
 the candidates and halved once a success is found, and is kept when it scores
 higher. A candidate is played open-loop through the teleop mapping on one
@@ -42,14 +43,17 @@ from adroit_learner_node.demo.operator import (FRONT, STRATEGIES, TURNED, DemoTr
 
 STEP = dict(wrist_dev=0.15, thumb_opp=0.2, thumb_flex=0.2, thumb_j1=0.15, thumb_j0=0.15, thumb_s=0.4,
             curl_mcp=0.2, curl_pip=0.2, curl_start_s=0.4, curl_s=0.3, wrist_flex=0.15, spread=0.1, lift=0.15,
-            lift_start_s=0.3, lift_s=0.3)
+            lift_start_s=0.3, lift_s=0.3, turn=0.15, turn_start_s=0.3, turn_s=0.3)
 """Mutation scale of each `Strategy` parameter (rad or s)."""
 BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], thumb_flex=JOINT_LIMITS["THJ3"],
               thumb_j1=JOINT_LIMITS["THJ1"], thumb_j0=JOINT_LIMITS["THJ0"], thumb_s=(0.3, 3.0),
               curl_mcp=JOINT_LIMITS["FFJ2"], curl_pip=JOINT_LIMITS["FFJ1"], curl_start_s=(0.0, 3.0),
               curl_s=(0.2, 2.5), wrist_flex=JOINT_LIMITS["WRJ0"], spread=(-0.3, 0.3), lift=JOINT_LIMITS["WRJ0"],
-              lift_start_s=(2.5, 4.0), lift_s=(0.5, 2.0))
-"""Range of each parameter: joint limits for angles; the lift ends by 5 s (the demo lasts 6 s)."""
+              lift_start_s=(2.5, 4.0), lift_s=(0.5, 2.0),
+              turn=(JOINT_LIMITS["WRJ1"][0] - JOINT_LIMITS["WRJ1"][1], JOINT_LIMITS["WRJ1"][1] - JOINT_LIMITS["WRJ1"][0]),
+              turn_start_s=(2.0, 4.5), turn_s=(0.3, 2.0))
+"""Range of each parameter: joint limits for angles; the lift and the turn end by 5 s (the demo
+lasts 6 s), and the wrist's target after the turn stays within WRJ1's limits."""
 RESTING_HEIGHT_M = 0.025
 """Height of the tube's centre lying on the table (its radius)."""
 
@@ -147,15 +151,36 @@ def mutate(strategy: Strategy, rng: np.random.Generator, scale: float) -> Strate
             value += scale * STEP[name] * rng.normal()
         values[name] = float(np.clip(value, *BOUNDS[name]))
     values["lift_s"] = min(values["lift_s"], 5.0 - values["lift_start_s"])
+    values["turn_s"] = max(BOUNDS["turn_s"][0], min(values["turn_s"], 5.0 - values["turn_start_s"]))
+    values["turn_start_s"] = min(values["turn_start_s"], 5.0 - values["turn_s"])
+    lo, hi = JOINT_LIMITS["WRJ1"]
+    values["turn"] = float(np.clip(values["turn"], lo - values["wrist_dev"], hi - values["wrist_dev"]))
     return Strategy(**values)
 
 
+def turned_starts(strategies, turn: float) -> list[Strategy]:
+    """Each strategy with the wrist at the WRJ1 limit opposite `turn` (rad), turning by `turn`
+    during the lift: the hand grasps the tube turned as far as it can and turns it toward x."""
+    lo, hi = JOINT_LIMITS["WRJ1"]
+    dev = lo if turn > 0 else hi
+    turn = float(np.clip(turn, lo - dev, hi - dev))
+    return [dataclasses.replace(s, wrist_dev=dev, turn=turn, turn_start_s=s.lift_start_s,
+                                turn_s=max(BOUNDS["turn_s"][0], min(s.lift_s, 5.0 - s.lift_start_s)))
+            for s in strategies]
+
+
 def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float = 0.0, seeds=(0,),
-             replay: bool = False, seed: int | None = None, report=print) -> tuple[Strategy, float]:
-    """The best strategy found for `heading_deg` and its score (> 5: it succeeds in every rollout)."""
+             replay: bool = False, seed: int | None = None, report=print,
+             turn: float | None = None) -> tuple[Strategy, float]:
+    """The best strategy found for `heading_deg` and its score (> 5: it succeeds in every rollout).
+
+    With `turn` (rad), the starts also include every known strategy turned by it (`turned_starts`).
+    """
     rng = np.random.default_rng(int(abs(heading_deg) * 10) + 1 if seed is None else seed)
     rehearsal = Rehearsal()
     starts = [FRONT, TURNED] + [s for _, s in STRATEGIES if s not in (FRONT, TURNED)]
+    if turn is not None:
+        starts += turned_starts(starts, turn)
     def score(strategy: Strategy) -> float:
         return rehearsal.score(strategy, heading_deg, offsets, noise, seeds, replay)
 
@@ -180,11 +205,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--offsets", type=float, nargs="+", default=[0.0], help="deg around the heading to score")
     parser.add_argument("--noise", type=float, default=0.0, help="initial-state noise fraction of the rollouts")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="initial-state seeds of the rollouts")
+    parser.add_argument("--turn", type=float, default=None,
+                        help="also start from every known strategy turning the wrist by this much (rad) "
+                             "while lifting, from the WRJ1 limit opposite the turn")
+    parser.add_argument("--seed", type=int, default=None, help="seed of the search (default: from the heading)")
     parser.add_argument("--replay", action="store_true",
                         help="score the open-loop replay of the demonstration at the offsets and seeds")
     args = parser.parse_args(argv)
     strategy, score = practise(args.heading, args.budget, tuple(args.offsets), args.noise, tuple(args.seeds),
-                               args.replay)
+                               args.replay, args.seed, turn=args.turn)
     print(f"heading {args.heading:g} deg: score {score:.2f} ({'succeeds' if score > 5 else 'fails'})")
     print(repr(strategy))
     return 0

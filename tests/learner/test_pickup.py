@@ -194,7 +194,8 @@ def test_the_teleop_controller_reproduces_the_demonstration_and_keeps_its_feedba
 
 def test_a_turn_moves_the_wrist_after_the_grasp_and_practice_keeps_it_within_the_joint():
     """`Strategy.turn` adds a WRJ1 change over [turn_start_s, turn_start_s + turn_s] and nothing
-    else; mutations and turned starts keep the wrist's final target within WRJ1's limits."""
+    else, `lf_cup` moves LFJ4 alone with the thumb; mutations and turned starts keep the
+    wrist's final target within WRJ1's limits."""
     import dataclasses
 
     from adroit_learner_node.demo import practice
@@ -209,6 +210,10 @@ def test_a_turn_moves_the_wrist_after_the_grasp_and_practice_keeps_it_within_the
         assert b.glove(t)[wr] == pytest.approx(expected)
         other = np.delete(np.arange(24), wr)
         assert np.array_equal(a.glove(t)[other], b.glove(t)[other])
+    lf = JOINT_NAMES.index("LFJ4")
+    cupped = ScriptedOperator(0.0, strategy=dataclasses.replace(base, lf_cup=0.6))
+    assert cupped.glove(base.thumb_s / 2)[lf] == pytest.approx(0.3) and cupped.glove(5.0)[lf] == pytest.approx(0.6)
+    assert np.array_equal(np.delete(cupped.glove(2.0), lf), np.delete(a.glove(2.0), lf)) and a.glove(5.0)[lf] == 0
     lo, hi = JOINT_LIMITS["WRJ1"]
     starts = practice.turned_starts([s for _, s in STRATEGIES], 0.69)
     assert all(s.wrist_dev == lo and lo <= s.wrist_dev + s.turn <= hi and s.turn > 0.6 for s in starts)

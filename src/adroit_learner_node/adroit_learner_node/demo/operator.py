@@ -79,6 +79,8 @@ class Strategy:
             the hand turns the tube it holds about the palm normal, toward x), rad;
             0 = none (the strategies found before it had none).
         turn_start_s, turn_s: when the turn starts and how long it takes.
+        lf_cup: LFJ4 target (the little finger's metacarpal cups the palm's ulnar side),
+            reached with the thumb's targets; 0 = flat, as the strategies before it.
     """
 
     wrist_dev: float = 0.0
@@ -99,6 +101,7 @@ class Strategy:
     turn: float = 0.0
     turn_start_s: float = 3.5
     turn_s: float = 1.0
+    lf_cup: float = 0.0
 
 
 FRONT = Strategy()
@@ -151,6 +154,13 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         curl_pip=1.172467751493096, curl_start_s=0.9404022679646133, curl_s=1.1708158919946472,
         wrist_flex=0.3809391919670806, spread=0.22406724326246408, lift=-0.6571050430282049,
         lift_start_s=3.559491768915699, lift_s=1.440508231084301)),
+    (45.0, Strategy(
+        wrist_dev=-0.08377609900210349, thumb_opp=1.047, thumb_flex=0.6166794597236424,
+        thumb_j1=0.21877930839639376, thumb_j0=-0.5924350706330189, thumb_s=1.2650202411886042,
+        curl_mcp=1.236322718427142, curl_pip=1.571, curl_start_s=1.1876905009339491, curl_s=0.2658421007232449,
+        wrist_flex=0.002517727662160907, spread=0.295352736538532, lift=-0.08203986494904054,
+        lift_start_s=3.774878230767391, lift_s=1.1355766398381513, turn=-0.3354798023960447,
+        turn_start_s=2.3855514557253317, turn_s=1.415126831685769, lf_cup=0.32427709151316403)),
 )
 """Strategies practised at other headings (deg), found by `adroit_learner_node.demo.practice`
 (a (1+1) evolution search over the `Strategy` parameters against the MuJoCo driver): first
@@ -215,7 +225,7 @@ class ScriptedOperator:
         angles = {"WRJ1": s.wrist_dev * early + s.turn * turn,
                   "WRJ0": s.wrist_flex * curl * (1 - lift) + s.lift * lift,
                   "THJ4": s.thumb_opp * thumb, "THJ3": s.thumb_flex * thumb,
-                  "THJ1": s.thumb_j1 * thumb, "THJ0": s.thumb_j0 * thumb}
+                  "THJ1": s.thumb_j1 * thumb, "THJ0": s.thumb_j0 * thumb, "LFJ4": s.lf_cup * thumb}
         for f in FINGERS:
             angles[f"{f}J2"] = s.curl_mcp * curl
             angles[f"{f}J1"] = s.curl_pip * curl

@@ -43,7 +43,8 @@ from adroit_learner_node.demo.operator import (FRONT, STRATEGIES, TURNED, DemoTr
 
 STEP = dict(wrist_dev=0.15, thumb_opp=0.2, thumb_flex=0.2, thumb_j1=0.15, thumb_j0=0.15, thumb_s=0.4,
             curl_mcp=0.2, curl_pip=0.2, curl_start_s=0.4, curl_s=0.3, wrist_flex=0.15, spread=0.1, lift=0.15,
-            lift_start_s=0.3, lift_s=0.3, turn=0.15, turn_start_s=0.3, turn_s=0.3)
+            lift_start_s=0.3, lift_s=0.3, turn=0.15, turn_start_s=0.3, turn_s=0.3,
+            lf_cup=0.2)
 """Mutation scale of each `Strategy` parameter (rad or s)."""
 BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], thumb_flex=JOINT_LIMITS["THJ3"],
               thumb_j1=JOINT_LIMITS["THJ1"], thumb_j0=JOINT_LIMITS["THJ0"], thumb_s=(0.3, 3.0),
@@ -51,7 +52,7 @@ BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], th
               curl_s=(0.2, 2.5), wrist_flex=JOINT_LIMITS["WRJ0"], spread=(-0.3, 0.3), lift=JOINT_LIMITS["WRJ0"],
               lift_start_s=(2.5, 4.0), lift_s=(0.5, 2.0),
               turn=(JOINT_LIMITS["WRJ1"][0] - JOINT_LIMITS["WRJ1"][1], JOINT_LIMITS["WRJ1"][1] - JOINT_LIMITS["WRJ1"][0]),
-              turn_start_s=(2.0, 4.5), turn_s=(0.3, 2.0))
+              turn_start_s=(2.0, 4.5), turn_s=(0.3, 2.0), lf_cup=JOINT_LIMITS["LFJ4"])
 """Range of each parameter: joint limits for angles; the lift and the turn end by 5 s (the demo
 lasts 6 s), and the wrist's target after the turn stays within WRJ1's limits."""
 RESTING_HEIGHT_M = 0.025

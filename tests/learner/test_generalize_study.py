@@ -53,7 +53,7 @@ def reduced(tmp_path, **changes) -> StudySettings:
 
 
 def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
-    settings = reduced(tmp_path)
+    settings = reduced(tmp_path, nn_noise_scale=3.0)
     summary = Study(settings).run()
     out = settings.out
     for key in ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
@@ -76,6 +76,16 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     assert len(rows) == 2 and {"success", "angle_deg", "lifted"} <= set(rows[0])
     cv = summary["cross_validation"]
     assert cv["columns"][-1] == "random" and len(cv["rows"]) == 4 and len(cv["success"][0]) == 3
+    # The networks' data explore with the local policy's noise times nn_noise_scale: whitened by
+    # the policy's covariance, the deviation from its mean action has that standard deviation.
+    from adroit_learner_node.generalize.distill import mean_actions
+    from adroit_learner_node.outputs import load_npz
+    from adroit_policy_node.policy_files import load_policy
+
+    local, data = load_policy(out / "conditions" / "c00" / "local.npz"), load_npz(out / "conditions" / "c00" / "samples.npz")
+    white = np.concatenate([np.linalg.solve(local.chol, (a - mean_actions(local, x))[..., None])[..., 0]
+                            for x, a in zip(data["states"], data["actions"])])
+    assert 0.8 * settings.nn_noise_scale < white.std() < 1.6 * settings.nn_noise_scale, white.std()
 
     with pytest.raises(FileExistsError):
         Study(settings).prepare()

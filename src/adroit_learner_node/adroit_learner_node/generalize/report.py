@@ -102,7 +102,7 @@ def training_section(study: Study, sections: list[str]) -> None:
     sections.append(
         "## Network training (paper section 8.4)\n\n"
         f"{study.s.nn_samples} samples of each local policy from its own initial state, with its exploration "
-        f"noise; the networks learn from {used_episodes(reports, study.s.network_samples)}; "
+        f"noise times {study.s.nn_noise_scale:g} (`--nn-noise-scale`); the networks learn from {used_episodes(reports, study.s.network_samples)}; "
         "targets: the local controllers' mean actions at the visited states; "
         f"{int(round(100 * 0.15))} % of the trajectories held out; early stopping on the validation loss.\n\n"
         "![](figures/training.png)\n\n" + table)

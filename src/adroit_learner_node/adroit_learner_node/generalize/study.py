@@ -14,7 +14,7 @@ its artefacts atomically and skipped when they exist (``--resume``):
    (pickup task, variant demo; `LearningRun` checkpoints every iteration in
    ``conditions/cNN/run``, ``local.npz`` when finished);
 3. samples: `nn_samples` episodes of each local policy from its own initial
-   state, with its exploration noise (``conditions/cNN/samples.npz``);
+   state, with its exploration noise times `nn_noise_scale` (``conditions/cNN/samples.npz``);
 4. networks: the four networks of `NETWORKS` distilled from them (`distill`);
 5. evaluations (``evals/<name>/<label>.jsonl``): see `Study.evaluations`;
 6. figures, tables, ``report.md`` and ``summary.json`` (always rewritten).
@@ -81,6 +81,11 @@ class StudySettings:
         trials: per evaluation cell (neighbourhood, whole range, random orientations).
         cv_trials: per cross-validation cell at a named condition (default trials // 5, >= 2).
         nn_samples: episodes of each local policy in the networks' training data (paper: 50).
+        nn_noise_scale: multiplier of the local policies' exploration noise (std) in those
+            episodes. The networks learn the mean action at the visited states, so wider
+            noise shows them the local policies' corrections further from their trajectories
+            (noise injection against behaviour cloning's compounding error); 1 = the
+            policies' own noise. Measured on the default study: docs/generalize.md.
         horizon: episode length T, steps of 50 ms (default: the demonstration's, 120).
         init_noise: initial-state noise of every trial, fraction of each variable's range.
         caveat_noise: the randomised initial state of the caveat study (hand joints and
@@ -104,6 +109,7 @@ class StudySettings:
     trials: int = 100
     cv_trials: int | None = None
     nn_samples: int = 50
+    nn_noise_scale: float = 1.0
     horizon: int | None = None
     init_noise: float = 0.01
     caveat_noise: float = 0.05
@@ -121,6 +127,8 @@ class StudySettings:
             raise ValueError("--iterations, --samples, --trials, --nn-samples >= 1 and 0 <= --seed < 1000 expected")
         if self.network_samples not in NETWORK_SAMPLES:
             raise ValueError(f"--network-samples: expected one of {NETWORK_SAMPLES}, got {self.network_samples!r}")
+        if not (math.isfinite(self.nn_noise_scale) and self.nn_noise_scale >= 0):
+            raise ValueError(f"--nn-noise-scale: expected a finite value >= 0, got {self.nn_noise_scale}")
         if self.conditions * self.nn_samples < 2:
             raise ValueError("the validation split needs at least two training trajectories")
 
@@ -411,7 +419,7 @@ class Study:
                 progress.advance("episode", self.s.nn_samples)
                 continue
             specs = [tr.TrialSpec(str(self.path(i, "local.npz")), yaw, self.sample_seed(i, k), self.s.init_noise,
-                                  noise_scale=1.0) for k in range(self.s.nn_samples)]
+                                  noise_scale=self.s.nn_noise_scale) for k in range(self.s.nn_samples)]
             arrays = pool.map(tr.run_sample, specs, lambda: progress.advance("episode", condition=i))
             from adroit_learner_node.outputs import atomic_save_npz
 
@@ -545,6 +553,9 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=int, default=d.trials, help="per evaluation (default %(default)s)")
     parser.add_argument("--nn-samples", type=int, default=d.nn_samples,
                         help="episodes of each local policy for the networks (default %(default)s)")
+    parser.add_argument("--nn-noise-scale", type=float, default=d.nn_noise_scale,
+                        help="exploration noise of the local policies in the networks' data, times their "
+                             "own (default %(default)s)")
     parser.add_argument("--max-epochs", type=int, default=d.max_epochs, help="training bound (default %(default)s)")
     parser.add_argument("--network-samples", choices=NETWORK_SAMPLES, default=d.network_samples,
                         help="episodes the networks learn from: those that pick the tube up, or all "
@@ -558,7 +569,7 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
 def run_generalize(args) -> int:
     settings = StudySettings(out=args.out, conditions=args.conditions, span_deg=args.span_deg,
                              iterations=args.iterations, samples=args.samples, trials=args.trials,
-                             nn_samples=args.nn_samples, horizon=args.horizon, max_epochs=args.max_epochs,
+                             nn_samples=args.nn_samples, nn_noise_scale=args.nn_noise_scale, horizon=args.horizon, max_epochs=args.max_epochs,
                              network_samples=args.network_samples, seed=args.seed, workers=args.workers, resume=args.resume)
     start = time.monotonic()
     summary = Study(settings).run()

@@ -137,3 +137,74 @@ def test_networks_learn_from_the_episodes_that_pick_the_tube_up_unless_fewer_tha
     assert select_samples(samples, "all") == [0, 1, 2, 3, 4]
     one = [episode(z, i) for i, z in enumerate([resting, lifted, resting])]
     assert select_samples(one, "successful") == [0, 1, 2]  # the validation split needs two
+
+
+def test_gain_augmentation_labels_perturbed_hand_states_with_their_local_controller():
+    samples = [sample(i) for i in range(8)]
+    policies = [local_policy(0)] * 4 + [local_policy(1)] * 4
+    plain = ds.build_dataset(samples, policies, LAY, SELECTOR_FULL_STATE)
+    data = ds.augment_dataset(plain, samples, policies, LAY, copies=3, scale=0.5, seed=2)
+    n = len(plain.inputs)
+    assert data.inputs.shape == (4 * n, LAY.dim)
+    np.testing.assert_array_equal(data.inputs[:n], plain.inputs)
+    np.testing.assert_array_equal(data.groups, np.concatenate([plain.groups, np.repeat(np.arange(8), 3 * T)]))
+    tube = np.zeros(LAY.dim, dtype=bool)
+    for seg in TUBE_SEGMENTS:
+        tube[LAY.slice(seg)] = True
+    # copy c of sample i: rows n + (3 i + c) T ...; its targets are its controller's clipped mean action there
+    for i in (0, 5):
+        for c in range(3):
+            rows = slice(n + (3 * i + c) * T, n + (3 * i + c + 1) * T)
+            x = data.inputs[rows]
+            np.testing.assert_array_equal(x[:, tube], samples[i].states[:T, tube])
+            assert np.all(x[:, ~tube] != samples[i].states[:T, ~tube])
+            np.testing.assert_allclose(data.targets[rows], ds.mean_actions(policies[i], x), atol=1e-12)
+    # the perturbation is scale times the spread of the policy's own samples, per step and variable
+    spread = np.stack([s.states for s in samples[:4]]).std(axis=0)[:T]
+    many = ds.augment_dataset(plain, samples, policies, LAY, copies=200, scale=0.5, seed=2)
+    dev = np.stack([many.inputs[n + (200 * 0 + c) * T: n + (200 * 0 + c + 1) * T] - samples[0].states[:T]
+                    for c in range(200)])
+    ratio = dev.std(axis=0)[:, ~tube] / (0.5 * spread[:, ~tube])
+    assert 0.8 < np.median(ratio) < 1.2
+    again = ds.augment_dataset(plain, samples, policies, LAY, copies=3, scale=0.5, seed=2)
+    np.testing.assert_array_equal(again.inputs, data.inputs)
+    assert ds.augment_dataset(plain, samples, policies, LAY, copies=0, scale=0.5, seed=2) is plain
+
+
+def test_augmented_blind_inputs_still_never_carry_the_tube_pose():
+    rng = np.random.default_rng(3)
+    samples = [sample(i) for i in range(3)]
+    moved = [with_tube_moved(s, rng) for s in samples]
+    policies = [local_policy(0)] * 3
+    a = ds.augment_dataset(ds.build_dataset(samples, policies, LAY, SELECTOR_PROPRIO_TOUCH), samples, policies,
+                           LAY, copies=2, scale=1.0, seed=0)
+    b = ds.augment_dataset(ds.build_dataset(moved, policies, LAY, SELECTOR_PROPRIO_TOUCH), moved, policies,
+                           LAY, copies=2, scale=1.0, seed=0)
+    np.testing.assert_array_equal(a.inputs, b.inputs)
+    assert not np.allclose(a.targets, b.targets)
+
+
+def test_gain_augmentation_fits_the_controller_away_from_its_samples_better():
+    """Samples that barely vary: the plain fit sees the controller's values, the augmented one its gains too."""
+    policy = steady_policy(2)
+    rng = np.random.default_rng(7)
+    base = rng.standard_normal((T + 1, LAY.dim))
+
+    def near(seed, spread=0.05):
+        r = np.random.default_rng(seed)
+        return Sample(states=base + spread * r.standard_normal(base.shape), actions=np.zeros((T, N_CYLINDERS)),
+                      stamps=0.05 * np.arange(T + 1), sample_id=f"n{seed}",
+                      observations={OBS_TACTILE: np.zeros((T + 1, N_TOUCH))})
+
+    samples = [near(i) for i in range(10)]
+    probe = [near(100 + i, spread=0.1) for i in range(10)]  # twice as far out as the data
+    truth = np.concatenate([ds.mean_actions(policy, s.states) for s in probe])
+    errors = {}
+    for copies in (0, 8):
+        config = ds.DistillConfig(SELECTOR_FULL_STATE, 2, 64, max_epochs=30, batch_size=64, seed=1,
+                                  augment=copies, augment_scale=2.0)
+        net, _ = ds.distill(samples, [policy] * 10, LAY, config)
+        controller = NeuralNetworkController(net, LAY)
+        pred = np.concatenate([[controller.mean(t, s.states[t], {}) for t in range(T)] for s in probe])
+        errors[copies] = float(np.sqrt(np.mean((np.clip(pred, -1, 1) - truth) ** 2)))
+    assert errors[8] < 0.7 * errors[0], errors

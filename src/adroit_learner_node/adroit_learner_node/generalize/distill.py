@@ -6,7 +6,21 @@ Data: every sample of every local policy contributes its T steps,
     target_t = clip(K_t x_t + k_t (+ nominal terms), -1, 1)         (40,) valve units
 
 i.e. the mean action the sample's own local controller commands at the state
-the sample visited (the paper trains on the local policies' actions). The mean
+the sample visited (the paper trains on the local policies' actions).
+
+Gain augmentation (`DistillConfig.augment`, ours, not the paper's): each step
+also gives `augment` perturbed copies,
+
+    x'_t = x_t + delta,  delta ~ N(0, diag(scale * sigma_t)^2),  target'_t = clip(K_t x'_t + k_t ...)
+
+where sigma_t is the spread of the same local policy's samples at step t, per
+state variable, and the tube's pose and velocities are not perturbed (the hand
+cannot move them without contact; the blind networks do not see them). A label
+at x'_t costs no simulation: it is the local controller's own feedback law.
+The copies teach the network the controllers' gains K_t within the spread of
+their data, not only their values on it: plain regression on the visited
+states fits the values (validation MSE ~1e-4) and leaves the slopes free, and
+in closed loop the slopes are what keep the hand on the trajectory. The mean
 rather than the executed action: the samples are taken with the controllers'
 exploration noise, so they cover a neighbourhood of each trajectory, and the
 mean action there is the controller's feedback correction back toward its
@@ -56,7 +70,10 @@ class DistillConfig:
         learning_rate: Adam step size.
         weight_decay: L2 penalty of Adam.
         val_fraction: share of the trajectories held out for validation.
-        seed: seed of the split, the initialisation and the batch order.
+        seed: seed of the split, the initialisation, the batch order and the augmentation.
+        augment: perturbed copies of every step labelled by its local controller (0 = none,
+            the paper's plain regression; see the module docstring).
+        augment_scale: their perturbation, times the spread of the local policy's samples.
     """
 
     selector: str
@@ -69,6 +86,8 @@ class DistillConfig:
     weight_decay: float = 0.0
     val_fraction: float = 0.15
     seed: int = 0
+    augment: int = 0
+    augment_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if self.selector not in SELECTORS:
@@ -78,6 +97,8 @@ class DistillConfig:
             raise ValueError(f"max_epochs, patience, batch_size: expected >= 1, got {self}")
         if not (self.learning_rate > 0 and self.weight_decay >= 0 and 0 < self.val_fraction < 1):
             raise ValueError(f"learning_rate > 0, weight_decay >= 0, 0 < val_fraction < 1 expected, got {self}")
+        if not (0 <= self.augment <= 100 and math.isfinite(self.augment_scale) and self.augment_scale >= 0):
+            raise ValueError(f"augment in 0..100 and a finite augment_scale >= 0 expected, got {self}")
 
     @property
     def mlp(self) -> MLPConfig:
@@ -156,6 +177,41 @@ def build_dataset(samples: Sequence[Sample], policies: Sequence[LinearGaussianPo
     if data.inputs.shape[1] != expected:
         raise AssertionError(f"{selector}: built {data.inputs.shape[1]} features, expected {expected}")
     return data
+
+
+TUBE_SEGMENTS = ("obj_pos", "obj_rot", "obj_linvel", "obj_angvel")
+"""State segments the gain augmentation leaves alone."""
+
+
+def augment_dataset(data: Dataset, samples: Sequence[Sample], policies: Sequence[LinearGaussianPolicy],
+                    layout: StateLayout, copies: int, scale: float, seed: int) -> Dataset:
+    """`data` (from `build_dataset` on the same samples) with `copies` perturbed copies of every step.
+
+    Samples that share a policy object are one local policy's; their per-step spread
+    sets the perturbation (see the module docstring). Each copy keeps its source
+    trajectory's group, so the validation split still holds out whole trajectories.
+    """
+    if copies == 0 or scale == 0:
+        return data
+    hand = np.ones(layout.dim, dtype=bool)
+    for seg in TUBE_SEGMENTS:
+        if seg in dict(layout.segments):
+            hand[layout.slice(seg)] = False
+    spread: dict[int, np.ndarray] = {}
+    for key in {id(p) for p in policies}:
+        states = np.stack([s.states for s, p in zip(samples, policies) if id(p) == key])
+        spread[key] = states.std(axis=0) * scale * hand
+    rng = np.random.default_rng(np.random.SeedSequence((seed, 23)))
+    inputs, targets, groups = [data.inputs], [data.targets], [data.groups]
+    for i, (sample, policy) in enumerate(zip(samples, policies)):
+        for _ in range(copies):
+            states = sample.states + rng.standard_normal(sample.states.shape) * spread[id(policy)]
+            moved = Sample(states=states, actions=sample.actions, stamps=sample.stamps, sample_id=sample.sample_id,
+                           observations=sample.observations)
+            inputs.append(sample_features(data.selector, layout, moved))
+            targets.append(mean_actions(policy, states))
+            groups.append(np.full(sample.horizon, i))
+    return Dataset(np.concatenate(inputs), np.concatenate(targets), np.concatenate(groups), data.selector)
 
 
 def split_groups(groups: np.ndarray, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -242,5 +298,6 @@ def distill(samples: Sequence[Sample], policies: Sequence[LinearGaussianPolicy],
             config: DistillConfig) -> tuple[NeuralNetworkPolicy, TrainReport]:
     """Train a network on the local policies' mean actions and export it as a payload."""
     data = build_dataset(samples, policies, layout, config.selector)
+    data = augment_dataset(data, samples, policies, layout, config.augment, config.augment_scale, config.seed)
     module, mean, std, report = train(data, config)
     return policy_from_module(module, mean, std, config.selector), report

@@ -103,7 +103,11 @@ def training_section(study: Study, sections: list[str]) -> None:
         "## Network training (paper section 8.4)\n\n"
         f"{study.s.nn_samples} samples of each local policy from its own initial state, with its exploration "
         f"noise times {study.s.nn_noise_scale:g} (`--nn-noise-scale`); the networks learn from {used_episodes(reports, study.s.network_samples)}; "
-        "targets: the local controllers' mean actions at the visited states; "
+        "targets: the local controllers' mean actions at the visited states"
+        + (f", and at {study.s.nn_augment} perturbed copies of each (within {study.s.nn_augment_scale:g} times "
+           "the spread of the local policy's samples, tube untouched; `--nn-augment`, ours: the paper's plain "
+           "regression is `--nn-augment 0`); " if study.s.nn_augment else " (`--nn-augment 0`: plain regression, "
+           "as the paper); ") +
         f"{int(round(100 * 0.15))} % of the trajectories held out; early stopping on the validation loss.\n\n"
         "![](figures/training.png)\n\n" + table)
 

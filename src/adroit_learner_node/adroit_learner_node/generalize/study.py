@@ -86,6 +86,10 @@ class StudySettings:
             noise shows them the local policies' corrections further from their trajectories
             (noise injection against behaviour cloning's compounding error); 1 = the
             policies' own noise. Measured on the default study: docs/generalize.md.
+        nn_augment, nn_augment_scale: gain augmentation of the networks' data (ours, not
+            the paper's; `distill.augment_dataset`): perturbed copies of every step, within
+            `nn_augment_scale` times the local policy's spread, labelled by its controller;
+            0 copies = the paper's plain regression.
         horizon: episode length T, steps of 50 ms (default: the demonstration's, 120).
         init_noise: initial-state noise of every trial, fraction of each variable's range.
         caveat_noise: the randomised initial state of the caveat study (hand joints and
@@ -110,6 +114,8 @@ class StudySettings:
     cv_trials: int | None = None
     nn_samples: int = 50
     nn_noise_scale: float = 1.0
+    nn_augment: int = 4
+    nn_augment_scale: float = 1.0
     horizon: int | None = None
     init_noise: float = 0.01
     caveat_noise: float = 0.05
@@ -129,6 +135,9 @@ class StudySettings:
             raise ValueError(f"--network-samples: expected one of {NETWORK_SAMPLES}, got {self.network_samples!r}")
         if not (math.isfinite(self.nn_noise_scale) and self.nn_noise_scale >= 0):
             raise ValueError(f"--nn-noise-scale: expected a finite value >= 0, got {self.nn_noise_scale}")
+        if not (0 <= self.nn_augment <= 100 and math.isfinite(self.nn_augment_scale) and self.nn_augment_scale >= 0):
+            raise ValueError(f"--nn-augment in 0..100 and a finite --nn-augment-scale >= 0 expected, got "
+                             f"{self.nn_augment}, {self.nn_augment_scale}")
         if self.conditions * self.nn_samples < 2:
             raise ValueError("the validation split needs at least two training trajectories")
 
@@ -433,7 +442,7 @@ class Study:
         from adroit_learner_node.generalize.distill import DistillConfig
 
         return DistillConfig(net.selector, net.hidden_layers, net.width, max_epochs=self.s.max_epochs,
-                             seed=self.s.seed)
+                             seed=self.s.seed, augment=self.s.nn_augment, augment_scale=self.s.nn_augment_scale)
 
     def networks(self, pool: tr.TrialPool, progress: Progress) -> None:
         data = [(str(self.path(i, "samples.npz")), str(self.path(i, "local.npz"))) for i in range(self.s.conditions)]
@@ -556,6 +565,12 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nn-noise-scale", type=float, default=d.nn_noise_scale,
                         help="exploration noise of the local policies in the networks' data, times their "
                              "own (default %(default)s)")
+    parser.add_argument("--nn-augment", type=int, default=d.nn_augment,
+                        help="perturbed copies of every step in the networks' data, labelled by the local "
+                             "controllers; 0 = plain regression, as the paper (default %(default)s)")
+    parser.add_argument("--nn-augment-scale", type=float, default=d.nn_augment_scale,
+                        help="their perturbation, times the spread of each local policy's samples "
+                             "(default %(default)s)")
     parser.add_argument("--max-epochs", type=int, default=d.max_epochs, help="training bound (default %(default)s)")
     parser.add_argument("--network-samples", choices=NETWORK_SAMPLES, default=d.network_samples,
                         help="episodes the networks learn from: those that pick the tube up, or all "
@@ -569,7 +584,9 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
 def run_generalize(args) -> int:
     settings = StudySettings(out=args.out, conditions=args.conditions, span_deg=args.span_deg,
                              iterations=args.iterations, samples=args.samples, trials=args.trials,
-                             nn_samples=args.nn_samples, nn_noise_scale=args.nn_noise_scale, horizon=args.horizon, max_epochs=args.max_epochs,
+                             nn_samples=args.nn_samples, nn_noise_scale=args.nn_noise_scale,
+                             nn_augment=args.nn_augment, nn_augment_scale=args.nn_augment_scale,
+                             horizon=args.horizon, max_epochs=args.max_epochs,
                              network_samples=args.network_samples, seed=args.seed, workers=args.workers, resume=args.resume)
     start = time.monotonic()
     summary = Study(settings).run()

@@ -28,9 +28,9 @@ The strategy, in phases (times in s, see `Strategy`):
 Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
 (found at 0 deg), `TURNED` (later curling, the wrist turned to its limit; found
 at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
--27, -9, 9 and 27 deg (those at -81 and -63 grasp with the wrist turned clockwise
-and turn the tube back while lifting); a heading gets the strategy practised
-nearest to it.
+-27, -9, 9, 27 and 45 deg (those at -81 and -63 grasp with the wrist turned clockwise
+and turn the tube back while lifting; the one at 45 also cups the little finger's
+metacarpal); a heading gets the strategy practised nearest to it.
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 

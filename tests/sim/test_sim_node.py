@@ -75,12 +75,23 @@ class Sim:
         self._subs.append(self.client.node.create_subscription(msg_type, topic, received.append, profile))
         return received
 
-    def reset(self) -> int:
-        response = self.client.call(Trigger, f"{self.ns}/{names.RESET}")
-        assert response.success, response.message
-        stamp = json.loads(response.message)["stamp_ns"]
-        assert self.wait_frame(stamp), "frame 0 incomplete"
-        return stamp
+    def reset(self, attempts: int = 3) -> int:
+        """Reset and wait for frame 0 on every stream; returns its stamp.
+
+        Discovery can match our reader to the sim's writer before the writer has matched
+        our reader (the counts the constructor waits for are the reader side's), and a
+        reliable volatile writer drops what it publishes before that. A frame 0 missing a
+        stream is then reset again, at most `attempts` times in all.
+        """
+        for attempt in range(attempts):
+            response = self.client.call(Trigger, f"{self.ns}/{names.RESET}")
+            assert response.success, response.message
+            stamp = json.loads(response.message)["stamp_ns"]
+            if self.wait_frame(stamp, timeout=5.0):
+                return stamp
+        missing = [t for t, msgs in self.streams.items()
+                   if not any(from_time_msg(m.header.stamp) == stamp for m in list(msgs))]
+        raise AssertionError(f"frame 0 incomplete after {attempts} resets: no {missing}")
 
     def frame(self, stamp: int) -> dict | None:
         """Every stream's message with `stamp`, or None while one is missing."""

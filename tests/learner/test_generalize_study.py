@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -53,7 +54,7 @@ def reduced(tmp_path, **changes) -> StudySettings:
 
 
 def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
-    settings = reduced(tmp_path, nn_noise_scale=3.0)
+    settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2)
     summary = Study(settings).run()
     out = settings.out
     for key in ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
@@ -87,6 +88,21 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
                             for x, a in zip(data["states"], data["actions"])])
     assert 0.8 * settings.nn_noise_scale < white.std() < 1.6 * settings.nn_noise_scale, white.std()
 
+    # Each network trained twice; the kept one is the candidate with the best selection success.
+    from adroit_learner_node.generalize.study import choose_candidate
+
+    for name in ("nn_full", "nn_blind_touch", "nn_small", "nn_proprio"):
+        record = json.loads((out / "networks" / f"{name}.json").read_text())
+        assert len(record["selection_success"]) == 2 and record["selected"] == choose_candidate(
+            record["selection_success"])
+        kept = load_policy(out / "policies" / f"{name}.npz")
+        chosen = load_policy(out / "networks" / f"{name}_seed{record['selected']}.npz")
+        assert all(np.array_equal(a, b) for a, b in zip(kept.weights, chosen.weights))
+        assert len((out / "evals" / "selection" / f"{name}_seed1.jsonl").read_text().splitlines()) == 2
+    first, second = (load_policy(out / "networks" / f"nn_full_seed{j}.npz") for j in (0, 1))
+    assert not np.array_equal(first.weights[0], second.weights[0])  # the seeds differ
+    assert "`--nn-seeds`" in report
+
     with pytest.raises(FileExistsError):
         Study(settings).prepare()
     with pytest.raises(ValueError, match="other settings"):
@@ -97,6 +113,17 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     assert (out / "policies" / "nn_full.npz").stat().st_mtime_ns == stamp  # finished stages are skipped
     assert again["caveat_randomised_hand_success"] == summary["caveat_randomised_hand_success"]
     assert again["nn_blind_touch_success"] == summary["nn_blind_touch_success"]
+
+
+def test_the_most_successful_candidate_network_is_kept_and_ties_go_to_the_first_seed():
+    from adroit_learner_node.generalize.study import choose_candidate
+
+    assert choose_candidate([0.2, 0.5, 0.4]) == 1
+    assert choose_candidate([0.3, 0.3, 0.1]) == 0
+    with pytest.raises(ValueError):
+        choose_candidate([])
+    with pytest.raises(ValueError, match="nn-seeds"):
+        StudySettings(out=Path("x"), nn_seeds=0)
 
 
 def test_cli_registers_generalize(capsys):

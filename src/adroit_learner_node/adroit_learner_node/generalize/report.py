@@ -109,7 +109,18 @@ def training_section(study: Study, sections: list[str]) -> None:
            "regression is `--nn-augment 0`); " if study.s.nn_augment else " (`--nn-augment 0`: plain regression, "
            "as the paper); ") +
         f"{int(round(100 * 0.15))} % of the trajectories held out; early stopping on the validation loss.\n\n"
-        "![](figures/training.png)\n\n" + table)
+        + selection_text(study, reports) + "![](figures/training.png)\n\n" + table)
+
+
+def selection_text(study: Study, reports: dict) -> str:
+    """With `--nn-seeds` > 1: each candidate's closed-loop selection success and the one kept."""
+    if study.s.nn_seeds == 1:
+        return ""
+    parts = [f"{name}: " + " / ".join(f"{100 * r:.0f} %" for r in rep["selection_success"])
+             + f" (kept seed {rep['selected']})" for name, rep in reports.items()]
+    return (f"Each network trained with {study.s.nn_seeds} seeds (`--nn-seeds`); kept: the most successful in "
+            f"{study.s.nn_select_trials} closed-loop trials on selection headings of their own, not the evaluations' "
+            "(the tables below show the kept training): " + "; ".join(parts) + ".\n\n")
 
 
 def used_episodes(reports: dict, mode: str) -> str:

@@ -90,6 +90,9 @@ class StudySettings:
             the paper's; `distill.augment_dataset`): perturbed copies of every step, within
             `nn_augment_scale` times the local policy's spread, labelled by its controller;
             0 copies = the paper's plain regression.
+        nn_seeds, nn_select_trials: each network is trained with `nn_seeds` seeds, and the one
+            that succeeds most often in `nn_select_trials` closed-loop trials on headings of its
+            own (not the evaluations') is kept; 1 = a single training, no selection.
         horizon: episode length T, steps of 50 ms (default: the demonstration's, 120).
         init_noise: initial-state noise of every trial, fraction of each variable's range.
         caveat_noise: the randomised initial state of the caveat study (hand joints and
@@ -116,6 +119,8 @@ class StudySettings:
     nn_noise_scale: float = 1.0
     nn_augment: int = 4
     nn_augment_scale: float = 1.0
+    nn_seeds: int = 1
+    nn_select_trials: int = 30
     horizon: int | None = None
     init_noise: float = 0.01
     caveat_noise: float = 0.05
@@ -138,6 +143,9 @@ class StudySettings:
         if not (0 <= self.nn_augment <= 100 and math.isfinite(self.nn_augment_scale) and self.nn_augment_scale >= 0):
             raise ValueError(f"--nn-augment in 0..100 and a finite --nn-augment-scale >= 0 expected, got "
                              f"{self.nn_augment}, {self.nn_augment_scale}")
+        if not (1 <= self.nn_seeds <= 10 and self.nn_select_trials >= 1):
+            raise ValueError(f"--nn-seeds in 1..10 and --nn-select-trials >= 1 expected, got "
+                             f"{self.nn_seeds}, {self.nn_select_trials}")
         if self.conditions * self.nn_samples < 2:
             raise ValueError("the validation split needs at least two training trajectories")
 
@@ -244,6 +252,13 @@ def train_job(job: dict) -> str:
     atomic_text(Path(job["report"]), json.dumps(record, indent=1, default=str) + "\n")
     atomic_policy(Path(job["policy"]), policy)
     return job["policy"]
+
+
+def choose_candidate(rates: list[float]) -> int:
+    """Index of the highest selection success; ties go to the lowest index (the first seed)."""
+    if not rates:
+        raise ValueError("no candidate network to choose from")
+    return int(np.argmax(rates))
 
 
 def select_samples(samples: list, mode: str) -> list[int]:
@@ -382,8 +397,10 @@ class Study:
         s, u = self.s, Progress.UNITS
         n_eval = s.conditions * s.trials * 3 + s.trials * (3 + 2 * len(s.networks))
         n_eval += (s.conditions + 2) * len(named_conditions(s.conditions)) * s.cell_trials
+        if s.nn_seeds > 1:
+            n_eval += len(s.networks) * s.nn_seeds * s.nn_select_trials
         return (s.conditions * (u["demo"] + u["iteration"] * s.iterations + s.nn_samples)
-                + u["network"] * len(s.networks) + n_eval)
+                + u["network"] * len(s.networks) * s.nn_seeds + n_eval)
 
     # stages
     def demos(self, pool: tr.TrialPool, progress: Progress) -> None:
@@ -437,21 +454,54 @@ class Study:
     def sample_seed(self, i: int, k: int) -> int:
         return tr.TRIAL_SEED_BASE + self.s.seed * 1_000_000 + 900_000 + i * 1000 + k
 
-    def distill_config(self, net: NetworkSpec):
-        """The `DistillConfig` of one network (torch is imported only here and in the workers)."""
+    def distill_config(self, net: NetworkSpec, j: int = 0):
+        """The `DistillConfig` of one network's j-th training (torch is imported only here and in the workers)."""
         from adroit_learner_node.generalize.distill import DistillConfig
 
         return DistillConfig(net.selector, net.hidden_layers, net.width, max_epochs=self.s.max_epochs,
-                             seed=self.s.seed, augment=self.s.nn_augment, augment_scale=self.s.nn_augment_scale)
+                             seed=self.s.seed + 1000 * j, augment=self.s.nn_augment,
+                             augment_scale=self.s.nn_augment_scale)
+
+    def candidate(self, name: str, j: int) -> tuple[Path, Path]:
+        """(policy, training report) of a network's j-th training; with one seed, the network's own files."""
+        if self.s.nn_seeds == 1:
+            return self.net_policy(name), self.out / "networks" / f"{name}.json"
+        return self.out / "networks" / f"{name}_seed{j}.npz", self.out / "networks" / f"{name}_seed{j}.json"
+
+    def selection_evaluations(self) -> list[Evaluation]:
+        """Closed-loop trials of every candidate network on the selection headings."""
+        angles = uniform_angles(self.s.nn_select_trials, -self.s.span_deg / 2, self.s.span_deg / 2,
+                                (self.s.seed, 3))
+        return [Evaluation("selection", f"{n.name}_seed{j}", self.specs(self.candidate(n.name, j)[0], angles,
+                                                                         self.seed0(300), self.s.init_noise, None))
+                for n in self.s.networks for j in range(self.s.nn_seeds)]
+
+    def select_networks(self, pool: tr.TrialPool, progress: Progress) -> None:
+        """Keep each network's most successful training (ties: the lowest seed) as policies/<name>.npz."""
+        self.run_evaluations(self.selection_evaluations(), pool, progress)
+        for n in self.s.networks:
+            rates = [float(np.mean([r["success"] for r in self.results("selection", f"{n.name}_seed{j}")]))
+                     for j in range(self.s.nn_seeds)]
+            best = choose_candidate(rates)
+            policy, report = self.candidate(n.name, best)
+            record = {**json.loads(report.read_text()), "selection_success": rates, "selected": best,
+                      "selection_trials": self.s.nn_select_trials}
+            atomic_text(self.out / "networks" / f"{n.name}.json", json.dumps(record, indent=1) + "\n")
+            if not self.net_policy(n.name).exists():
+                from adroit_policy_node.policy_files import load_policy
+
+                atomic_policy(self.net_policy(n.name), load_policy(policy))
 
     def networks(self, pool: tr.TrialPool, progress: Progress) -> None:
         data = [(str(self.path(i, "samples.npz")), str(self.path(i, "local.npz"))) for i in range(self.s.conditions)]
-        jobs = [dict(data=data, config=self.distill_config(n), policy=str(self.net_policy(n.name)),
-                     report=str(self.out / "networks" / f"{n.name}.json"), network_samples=self.s.network_samples)
-                for n in self.s.networks]
+        jobs = [dict(data=data, config=self.distill_config(n, j), policy=str(self.candidate(n.name, j)[0]),
+                     report=str(self.candidate(n.name, j)[1]), network_samples=self.s.network_samples)
+                for n in self.s.networks for j in range(self.s.nn_seeds)]
         pending = [j for j in jobs if not (Path(j["policy"]).exists() and Path(j["report"]).exists())]
         progress.advance("network", len(jobs) - len(pending))
         pool.map(train_job, pending, lambda: progress.advance("network"))
+        if self.s.nn_seeds > 1:
+            self.select_networks(pool, progress)
         self.nearest_neighbour()
 
     def nearest_neighbour(self) -> Path:
@@ -571,6 +621,11 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nn-augment-scale", type=float, default=d.nn_augment_scale,
                         help="their perturbation, times the spread of each local policy's samples "
                              "(default %(default)s)")
+    parser.add_argument("--nn-seeds", type=int, default=d.nn_seeds,
+                        help="trainings of each network, the most successful in closed loop kept "
+                             "(default %(default)s: one, no selection)")
+    parser.add_argument("--nn-select-trials", type=int, default=d.nn_select_trials,
+                        help="closed-loop trials per candidate on headings of their own (default %(default)s)")
     parser.add_argument("--max-epochs", type=int, default=d.max_epochs, help="training bound (default %(default)s)")
     parser.add_argument("--network-samples", choices=NETWORK_SAMPLES, default=d.network_samples,
                         help="episodes the networks learn from: those that pick the tube up, or all "
@@ -586,6 +641,7 @@ def run_generalize(args) -> int:
                              iterations=args.iterations, samples=args.samples, trials=args.trials,
                              nn_samples=args.nn_samples, nn_noise_scale=args.nn_noise_scale,
                              nn_augment=args.nn_augment, nn_augment_scale=args.nn_augment_scale,
+                             nn_seeds=args.nn_seeds, nn_select_trials=args.nn_select_trials,
                              horizon=args.horizon, max_epochs=args.max_epochs,
                              network_samples=args.network_samples, seed=args.seed, workers=args.workers, resume=args.resume)
     start = time.monotonic()

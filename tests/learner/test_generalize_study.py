@@ -54,7 +54,7 @@ def reduced(tmp_path, **changes) -> StudySettings:
 
 
 def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
-    settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2)
+    settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2, kl_step=0.2)
     summary = Study(settings).run()
     out = settings.out
     for key in ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
@@ -88,6 +88,9 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
                             for x, a in zip(data["states"], data["actions"])])
     assert 0.8 * settings.nn_noise_scale < white.std() < 1.6 * settings.nn_noise_scale, white.std()
 
+    # The local policies learn with the study's trust region: epsilon = kl_step * T at the first update.
+    first = json.loads((out / "conditions" / "c00" / "run" / "metrics.jsonl").read_text().splitlines()[0])
+    assert first["epsilon"] == pytest.approx(settings.kl_step * settings.horizon)
     # Each network trained twice; the kept one is the candidate with the best selection success.
     from adroit_learner_node.generalize.study import choose_candidate
 

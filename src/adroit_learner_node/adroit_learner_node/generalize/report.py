@@ -229,7 +229,7 @@ def _report_text(study: Study, summary: dict, sections: list[str]) -> str:
     head = fg.markdown_table(["figure", "ours", "paper", "issue target"], rows)
     return (f"# Generalisation across tube orientations (paper section 8)\n\n"
             f"{s.conditions} conditions over {s.span_deg:g}° ({', '.join(f'{a:+.0f}°' for a in study.angles)}), "
-            f"{s.iterations} iterations of N = {s.samples} per local policy, {s.trials} trials per evaluation, "
+            f"{s.iterations} iterations of N = {s.samples} per local policy (KL step {s.kl_step:g} per time step, `--kl-step`), {s.trials} trials per evaluation, "
             f"seed {s.seed}. Wall time per stage, s (summed over resumed invocations): "
             f"{json.dumps(study.timings)}. The paper's figures are not "
             "reproduced as images: its numbers and statements stand beside ours.\n\n" + head + "\n"

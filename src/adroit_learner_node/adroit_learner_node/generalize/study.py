@@ -32,7 +32,7 @@ import math
 import os
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +78,10 @@ class StudySettings:
         out: the study directory.
         conditions, span_deg: tube headings (see the module docstring).
         iterations, samples: of each local policy's learning run (paper: 10 iterations, N = 5).
+        kl_step: the local policies' KL budget per time step (the learner's trust region,
+            epsilon = kl_step * T before step adaptation). 0.1, a fifth of the learner's
+            general default: from the teleop law the first step at 0.5 raised the cost of
+            most conditions and lost successes (docs/generalize.md).
         trials: per evaluation cell (neighbourhood, whole range, random orientations).
         cv_trials: per cross-validation cell at a named condition (default trials // 5, >= 2).
         nn_samples: episodes of each local policy in the networks' training data (paper: 50).
@@ -113,6 +117,7 @@ class StudySettings:
     span_deg: float = 180.0
     iterations: int = 10
     samples: int = 5
+    kl_step: float = 0.1
     trials: int = 100
     cv_trials: int | None = None
     nn_samples: int = 50
@@ -143,6 +148,8 @@ class StudySettings:
         if not (0 <= self.nn_augment <= 100 and math.isfinite(self.nn_augment_scale) and self.nn_augment_scale >= 0):
             raise ValueError(f"--nn-augment in 0..100 and a finite --nn-augment-scale >= 0 expected, got "
                              f"{self.nn_augment}, {self.nn_augment_scale}")
+        if not (math.isfinite(self.kl_step) and self.kl_step > 0):
+            raise ValueError(f"--kl-step: expected a finite value > 0, got {self.kl_step}")
         if not (1 <= self.nn_seeds <= 10 and self.nn_select_trials >= 1):
             raise ValueError(f"--nn-seeds in 1..10 and --nn-select-trials >= 1 expected, got "
                              f"{self.nn_seeds}, {self.nn_select_trials}")
@@ -221,6 +228,8 @@ def learn_job(job: dict) -> str:
     demo = tr.load_demo_npz(Path(job["demo"]))
     task = make_task("pickup", "demo", demo=demo, horizon=job["horizon"])
     config = pickup.learner_config(task_config("pickup"))
+    if "kl_step" in job:
+        config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job["kl_step"]))
     source = InProcessSampleSource(task.sim_params, task.layout)
     settings = RunSettings(job["iterations"], job["samples"], job["seed"], Path(job["run"]), resume=True)
     try:
@@ -413,7 +422,7 @@ class Study:
         jobs = [dict(demo=str(self.path(i, "demo.npz")), run=str(self.path(i, "run")),
                      local=str(self.path(i, "local.npz")),
                      iterations=self.s.iterations, samples=self.s.samples, horizon=self.s.horizon,
-                     seed=self.s.seed * 100 + i) for i in range(self.s.conditions)]
+                     kl_step=self.s.kl_step, seed=self.s.seed * 100 + i) for i in range(self.s.conditions)]
         pending = {i: j for i, j in enumerate(jobs) if not Path(j["local"]).exists()}
         progress.advance("iteration", (len(jobs) - len(pending)) * self.s.iterations)
         if pool.executor is None:
@@ -609,6 +618,8 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--span-deg", type=float, default=d.span_deg, help="range they span, deg (default %(default)s)")
     parser.add_argument("--iterations", type=int, default=d.iterations, help="per local policy (default %(default)s)")
     parser.add_argument("--samples", type=int, default=d.samples, help="episodes per iteration (default %(default)s)")
+    parser.add_argument("--kl-step", type=float, default=d.kl_step,
+                        help="the local policies' KL budget per time step (default %(default)s)")
     parser.add_argument("--trials", type=int, default=d.trials, help="per evaluation (default %(default)s)")
     parser.add_argument("--nn-samples", type=int, default=d.nn_samples,
                         help="episodes of each local policy for the networks (default %(default)s)")
@@ -638,7 +649,8 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_generalize(args) -> int:
     settings = StudySettings(out=args.out, conditions=args.conditions, span_deg=args.span_deg,
-                             iterations=args.iterations, samples=args.samples, trials=args.trials,
+                             iterations=args.iterations, samples=args.samples, kl_step=args.kl_step,
+                             trials=args.trials,
                              nn_samples=args.nn_samples, nn_noise_scale=args.nn_noise_scale,
                              nn_augment=args.nn_augment, nn_augment_scale=args.nn_augment_scale,
                              nn_seeds=args.nn_seeds, nn_select_trials=args.nn_select_trials,

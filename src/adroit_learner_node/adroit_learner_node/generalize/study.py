@@ -32,7 +32,7 @@ import math
 import os
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -228,8 +228,7 @@ def learn_job(job: dict) -> str:
     demo = tr.load_demo_npz(Path(job["demo"]))
     task = make_task("pickup", "demo", demo=demo, horizon=job["horizon"])
     config = pickup.learner_config(task_config("pickup"))
-    if "kl_step" in job:
-        config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job["kl_step"]))
+    config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job["kl_step"]))
     source = InProcessSampleSource(task.sim_params, task.layout)
     settings = RunSettings(job["iterations"], job["samples"], job["seed"], Path(job["run"]), resume=True)
     try:
@@ -648,14 +647,8 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_generalize(args) -> int:
-    settings = StudySettings(out=args.out, conditions=args.conditions, span_deg=args.span_deg,
-                             iterations=args.iterations, samples=args.samples, kl_step=args.kl_step,
-                             trials=args.trials,
-                             nn_samples=args.nn_samples, nn_noise_scale=args.nn_noise_scale,
-                             nn_augment=args.nn_augment, nn_augment_scale=args.nn_augment_scale,
-                             nn_seeds=args.nn_seeds, nn_select_trials=args.nn_select_trials,
-                             horizon=args.horizon, max_epochs=args.max_epochs,
-                             network_samples=args.network_samples, seed=args.seed, workers=args.workers, resume=args.resume)
+    # Every option of add_generalize_arguments is named after its StudySettings field.
+    settings = StudySettings(**{f.name: getattr(args, f.name) for f in fields(StudySettings) if hasattr(args, f.name)})
     start = time.monotonic()
     summary = Study(settings).run()
     keys = ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",

@@ -62,7 +62,7 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
         assert 0.0 <= summary[key] <= 1.0, key
     assert json.loads((out / "summary.json").read_text())["settings"] == settings.identity()
     figures = {p.name for p in (out / "figures").glob("*.png")}
-    assert figures == {"fig12a_demo.png", "fig12b_local.png", "fig13_demo_vs_local.png", "fig14_local_range.png",
+    assert figures == {"fig12a_demo.png", "fig12b_local.png", "fig12c_start.png", "fig13_demo_vs_local.png", "fig14_local_range.png",
                        "fig15_nearest_neighbour.png", "fig17_nn_full.png", "fig18_nn_blind_touch.png",
                        "fig19_nn_small.png", "fig20_nn_proprio.png", "fig22_cross_validation.png",
                        "training.png", "caveat_randomised_hand.png"}
@@ -71,7 +71,7 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     report = (out / "report.md").read_text()
     assert all(f"figures/{name}" in report for name in figures) and "90.8 %" in report and "74 %" in report
     for i in range(2):
-        for name in ("demo.npz", "replay.npz", "local.npz", "samples.npz", "run/checkpoint.npz"):
+        for name in ("demo.npz", "replay.npz", "start.npz", "local.npz", "samples.npz", "run/checkpoint.npz"):
             assert (out / "conditions" / f"c{i:02d}" / name).exists(), name
     rows = [json.loads(line) for line in (out / "evals" / "random" / "nn_blind_touch.jsonl").read_text().splitlines()]
     assert len(rows) == 2 and {"success", "angle_deg", "lifted"} <= set(rows[0])
@@ -88,6 +88,21 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
                             for x, a in zip(data["states"], data["actions"])])
     assert 0.8 * settings.nn_noise_scale < white.std() < 1.6 * settings.nn_noise_scale, white.std()
 
+    # start.npz is the teleop law of the demonstration, which the learning starts from, and it is
+    # evaluated on the same headings and seeds as the local policy.
+    from adroit_learner_node import pickup
+    from adroit_learner_node.generalize.trials import load_demo_npz
+    from adroit_policy_node.episode import COMMAND_LIMIT
+
+    demo = load_demo_npz(out / "conditions" / "c00" / "demo.npz")
+    law = pickup.teleop_controller(demo.glove[:settings.horizon], HAND_OBJECT, pickup.DEMO_VARIANCE)
+    x = demo.x[:settings.horizon]
+    np.testing.assert_allclose(mean_actions(load_policy(out / "conditions" / "c00" / "start.npz"), x),
+                               np.clip(np.einsum("tux,tx->tu", law.K, x) + law.k, -COMMAND_LIMIT, COMMAND_LIMIT),
+                               atol=1e-9)
+    start_rows, local_rows = (Study(settings).results(g, "c00") for g in ("fig12c_start", "fig12b_local"))
+    assert [(r["yaw_deg"], r["seed"]) for r in start_rows] == [(r["yaw_deg"], r["seed"]) for r in local_rows]
+    assert start_rows[0]["policy"].endswith("start.npz") and len(summary["start_neighbourhood_success"]) == 2
     # The local policies learn with the study's trust region: epsilon = kl_step * T at the first update.
     first = json.loads((out / "conditions" / "c00" / "run" / "metrics.jsonl").read_text().splitlines()[0])
     assert first["epsilon"] == pytest.approx(settings.kl_step * settings.horizon)

@@ -26,13 +26,15 @@ def _label(study: Study, i: int) -> str:
 
 
 def condition_figures(study: Study, sections: list[str]) -> dict:
-    """Figures 12a, 12b, 13, 14 and their tables; returns per-condition rates."""
+    """Figures 12a, 12b, 12c (the learner's start), 13, 14 and their tables; returns per-condition rates."""
     n, out = study.s.conditions, study.out
-    groups = {"fig12a_demo": "demonstration", "fig12b_local": "local policy", "fig14_local_range": "local policy"}
+    groups = {"fig12a_demo": "demonstration", "fig12b_local": "local policy", "fig12c_start": "teleop law",
+              "fig14_local_range": "local policy"}
     res = {g: [study.results(g, f"c{i:02d}") for i in range(n)] for g in groups}
     span = (-study.s.span_deg / 2, study.s.span_deg / 2)
     for g, title, xlim in (("fig12a_demo", "Fig. 12a: demonstrations (open-loop replay) in their neighbourhood", None),
                            ("fig12b_local", "Fig. 12b: local policies in their neighbourhood", None),
+                           ("fig12c_start", "Beside fig. 12b: the teleop laws the local policies start from", None),
                            ("fig14_local_range", "Fig. 14: local policies over the whole range", span)):
         panels = [(_label(study, i), res[g][i], [study.angles[i]]) for i in range(n)]
         fg.plot_map_grid(panels, out / "figures" / f"{g}.png", title, xlim)
@@ -40,14 +42,16 @@ def condition_figures(study: Study, sections: list[str]) -> dict:
     costs = {g: [fg.mean_cost(r) for r in res[g]] for g in groups}
     labels = [_label(study, i) for i in range(n)]
     fg.plot_comparison(labels, {"demonstration": (rates["fig12a_demo"], costs["fig12a_demo"]),
+                                "teleop law (learner's start)": (rates["fig12c_start"], costs["fig12c_start"]),
                                 "local policy": (rates["fig12b_local"], costs["fig12b_local"])},
                        out / "figures" / "fig13_demo_vs_local.png",
-                       "Fig. 13: demonstrations vs local policies in their neighbourhood")
+                       "Fig. 13: demonstrations, teleop laws (the start) and local policies in their neighbourhood")
     rows = [[labels[i], fg.pct(rates["fig12a_demo"][i]), _c(costs["fig12a_demo"][i]),
+             fg.pct(rates["fig12c_start"][i]), _c(costs["fig12c_start"][i]),
              fg.pct(rates["fig12b_local"][i]), _c(costs["fig12b_local"][i]), fg.pct(rates["fig14_local_range"][i])]
             for i in range(n)]
-    table = fg.markdown_table(["condition", "demo, own neighbourhood", "demo cost", "local, own neighbourhood",
-                               "local cost", "local, whole range"], rows)
+    table = fg.markdown_table(["condition", "demo, own neighbourhood", "demo cost", "teleop law (start), own",
+                               "start cost", "local, own neighbourhood", "local cost", "local, whole range"], rows)
     atomic_text(out / "tables" / "conditions.md", table)
     trials = study.s.trials
     sections.append(
@@ -57,8 +61,11 @@ def condition_figures(study: Study, sections: list[str]) -> dict:
         f"(figs. 12, 13), and each local policy on {trials} headings uniform over the whole range (fig. 14). "
         "Paper: most demonstrations succeed at their own angle but brittlely; learning widens every "
         "condition's success region up to its neighbours'; no local policy covers the range (no single "
-        "numbers given).\n\n"
-        "![](figures/fig12a_demo.png)\n\n![](figures/fig12b_local.png)\n\n![](figures/fig13_demo_vs_local.png)\n\n"
+        "numbers given). Ours, beside fig. 12b: the controller each local policy's learning starts from, "
+        "the teleop law of its demonstration (`pickup.teleop_controller`) with the same headings and seeds, "
+        "so the table separates what the start's feedback gives from what learning adds.\n\n"
+        "![](figures/fig12a_demo.png)\n\n![](figures/fig12c_start.png)\n\n![](figures/fig12b_local.png)\n\n"
+        "![](figures/fig13_demo_vs_local.png)\n\n"
         "![](figures/fig14_local_range.png)\n\n" + table)
     return rates
 
@@ -208,6 +215,7 @@ def write_report(study: Study) -> dict:
         "paper": {"nearest_neighbor_success": PAPER_NEAREST, "nn_blind_touch_success": 0.74},
         "conditions_deg": study.angles,
         "demo_neighbourhood_success": cond["fig12a_demo"], "local_neighbourhood_success": cond["fig12b_local"],
+        "start_neighbourhood_success": cond["fig12c_start"],
         "local_whole_range_success": cond["fig14_local_range"],
         "cross_validation": cv, "caveat_randomised_hand_success": caveat,
         "settings": study.s.identity(), "stage_wall_s": study.timings,

@@ -12,7 +12,8 @@ its artefacts atomically and skipped when they exist (``--resume``):
    and its open-loop replay ``replay.npz``);
 2. locals: a local policy per condition learned from its demonstration
    (pickup task, variant demo; `LearningRun` checkpoints every iteration in
-   ``conditions/cNN/run``, ``local.npz`` when finished);
+   ``conditions/cNN/run``, ``local.npz`` when finished), and the controller its
+   learning starts from, the demonstration's teleop law (``start.npz``);
 3. samples: `nn_samples` episodes of each local policy from its own initial
    state, with its exploration noise times `nn_noise_scale` (``conditions/cNN/samples.npz``);
 4. networks: the four networks of `NETWORKS` distilled from them (`distill`);
@@ -217,26 +218,39 @@ def demo_job(job: tuple[float, str, str]) -> str:
     return demo_path
 
 
-def learn_job(job: dict) -> str:
-    """A local policy from a demonstration: `LearningRun` with resume, then local.npz."""
+def _local_learning(job: dict):
+    """(task, learner configuration, first learner) of a condition's local policy."""
     from adroit_learner_node import pickup
-    from adroit_learner_node.inprocess import InProcessSampleSource
-    from adroit_learner_node.run import LearningRun, RunSettings
     from adroit_learner_node.tasks import make_task, task_config
-    from adroit_policy_node.policy_files import load_policy
 
     demo = tr.load_demo_npz(Path(job["demo"]))
     task = make_task("pickup", "demo", demo=demo, horizon=job["horizon"])
     config = pickup.learner_config(task_config("pickup"))
     config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job["kl_step"]))
+    return task, config, pickup.demo_learner(config, task, demo)
+
+
+def learn_job(job: dict) -> str:
+    """A local policy from a demonstration: `LearningRun` with resume, then local.npz."""
+    from adroit_learner_node.inprocess import InProcessSampleSource
+    from adroit_learner_node.run import LearningRun, RunSettings
+    from adroit_policy_node.policy_files import load_policy
+
+    task, config, learner = _local_learning(job)
     source = InProcessSampleSource(task.sim_params, task.layout)
     settings = RunSettings(job["iterations"], job["samples"], job["seed"], Path(job["run"]), resume=True)
     try:
-        LearningRun(task, source, settings, config, initial=pickup.demo_learner(config, task, demo)).run()
+        LearningRun(task, source, settings, config, initial=learner).run()
     finally:
         source.close()
     atomic_policy(Path(job["local"]), load_policy(Path(job["run"]) / "policy.npz"))
     return job["local"]
+
+
+def start_job(job: dict) -> str:
+    """The controller a local policy's learning starts from (the teleop law), as start.npz."""
+    atomic_policy(Path(job["start"]), _local_learning(job)[2].policy())
+    return job["start"]
 
 
 def train_job(job: dict) -> str:
@@ -403,7 +417,7 @@ class Study:
 
     def total_units(self) -> float:
         s, u = self.s, Progress.UNITS
-        n_eval = s.conditions * s.trials * 3 + s.trials * (3 + 2 * len(s.networks))
+        n_eval = s.conditions * s.trials * 4 + s.trials * (3 + 2 * len(s.networks))
         n_eval += (s.conditions + 2) * len(named_conditions(s.conditions)) * s.cell_trials
         if s.nn_seeds > 1:
             n_eval += len(s.networks) * s.nn_seeds * s.nn_select_trials
@@ -419,9 +433,12 @@ class Study:
 
     def local_policies(self, pool: tr.TrialPool, progress: Progress) -> None:
         jobs = [dict(demo=str(self.path(i, "demo.npz")), run=str(self.path(i, "run")),
-                     local=str(self.path(i, "local.npz")),
+                     local=str(self.path(i, "local.npz")), start=str(self.path(i, "start.npz")),
                      iterations=self.s.iterations, samples=self.s.samples, horizon=self.s.horizon,
                      kl_step=self.s.kl_step, seed=self.s.seed * 100 + i) for i in range(self.s.conditions)]
+        for job in jobs:  # no simulation: the teleop law is written down from the demonstration
+            if not Path(job["start"]).exists():
+                start_job(job)
         pending = {i: j for i, j in enumerate(jobs) if not Path(j["local"]).exists()}
         progress.advance("iteration", (len(jobs) - len(pending)) * self.s.iterations)
         if pool.executor is None:
@@ -539,13 +556,16 @@ class Study:
         return uniform_angles(self.s.trials, a - self.half_cell, a + self.half_cell, (self.s.seed, 2, i))
 
     def first_evaluations(self) -> list[Evaluation]:
-        """Figures 12a, 12b, 14, 15, 17-20 and the cross-validation cells at named conditions."""
+        """Figures 12a, 12b (and the learner's start beside it), 14, 15, 17-20 and the cross-validation
+        cells at named conditions."""
         s, evs = self.s, []
         for i in range(s.conditions):
             near = self.neighbourhood(i)
             evs.append(Evaluation("fig12a_demo", f"c{i:02d}", self.specs(self.path(i, "replay.npz"), near,
                                                                          self.seed0(10 + i), s.init_noise, i)))
             evs.append(Evaluation("fig12b_local", f"c{i:02d}", self.specs(self.path(i, "local.npz"), near,
+                                                                          self.seed0(10 + i), s.init_noise, i)))
+            evs.append(Evaluation("fig12c_start", f"c{i:02d}", self.specs(self.path(i, "start.npz"), near,
                                                                           self.seed0(10 + i), s.init_noise, i)))
         for i in range(s.conditions):
             evs.append(Evaluation("fig14_local_range", f"c{i:02d}", self.specs(

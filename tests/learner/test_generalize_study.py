@@ -60,6 +60,8 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     for key in ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
                 "nn_proprio_success", "best_local_success"):
         assert 0.0 <= summary[key] <= 1.0, key
+        # The paper's rule (lifted and held at any angle) counts every success of ours and more.
+        assert summary["paper_rule_success"][key] >= summary[key], key
     assert json.loads((out / "summary.json").read_text())["settings"] == settings.identity()
     figures = {p.name for p in (out / "figures").glob("*.png")}
     assert figures == {"fig12a_demo.png", "fig12b_local.png", "fig12c_start.png", "fig13_demo_vs_local.png", "fig14_local_range.png",
@@ -150,3 +152,13 @@ def test_cli_registers_generalize(capsys):
     with pytest.raises(SystemExit):
         main(["generalize", "--help"])
     assert "--span-deg" in capsys.readouterr().out
+
+
+def test_the_papers_rule_counts_a_lifted_held_tube_at_any_angle():
+    from adroit_learner_node.generalize.figures import held_rate, rate
+
+    rows = [dict(success=lifted and aligned and still, lifted=lifted, aligned=aligned, stationary=still)
+            for lifted in (False, True) for aligned in (False, True) for still in (False, True)]
+    assert rate(rows) == pytest.approx(1 / 8)  # ours: lifted, held and along x
+    assert held_rate(rows) == pytest.approx(2 / 8)  # the paper's: lifted and held, any angle
+    assert held_rate([]) == 0.0

@@ -27,6 +27,13 @@ def rate(rows: Sequence[dict]) -> float:
     return float(np.mean([r["success"] for r in rows])) if rows else 0.0
 
 
+def held_rate(rows: Sequence[dict]) -> float:
+    """Fraction of trial rows whose tube ends lifted and held, at any angle (the paper's rule,
+    section 7.1: "in complete control of the hand ... all points above the ground by a certain
+    height"); the success rule also wants it along x (0 for none)."""
+    return float(np.mean([bool(r["lifted"]) and bool(r["stationary"]) for r in rows])) if rows else 0.0
+
+
 def mean_cost(rows: Sequence[dict]) -> float | None:
     costs = [r["cost"] for r in rows if r.get("cost") is not None]
     return float(np.mean(costs)) if costs else None

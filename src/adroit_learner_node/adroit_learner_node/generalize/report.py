@@ -48,10 +48,11 @@ def condition_figures(study: Study, sections: list[str]) -> dict:
                        "Fig. 13: demonstrations, teleop laws (the start) and local policies in their neighbourhood")
     rows = [[labels[i], fg.pct(rates["fig12a_demo"][i]), _c(costs["fig12a_demo"][i]),
              fg.pct(rates["fig12c_start"][i]), _c(costs["fig12c_start"][i]),
-             fg.pct(rates["fig12b_local"][i]), _c(costs["fig12b_local"][i]), fg.pct(rates["fig14_local_range"][i])]
-            for i in range(n)]
+             fg.pct(rates["fig12b_local"][i]), fg.pct(fg.held_rate(res["fig12b_local"][i])),
+             _c(costs["fig12b_local"][i]), fg.pct(rates["fig14_local_range"][i])] for i in range(n)]
     table = fg.markdown_table(["condition", "demo, own neighbourhood", "demo cost", "teleop law (start), own",
-                               "start cost", "local, own neighbourhood", "local cost", "local, whole range"], rows)
+                               "start cost", "local, own neighbourhood", "local, lifted and held at any angle",
+                               "local cost", "local, whole range"], rows)
     atomic_text(out / "tables" / "conditions.md", table)
     trials = study.s.trials
     sections.append(
@@ -74,28 +75,31 @@ def _c(cost: float | None) -> str:
     return "—" if cost is None else f"{cost:.3g}"
 
 
-def global_figures(study: Study, sections: list[str]) -> dict[str, float]:
-    """Figures 15 and 17-20 on random orientations; returns success by policy name."""
+def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float], dict[str, float]]:
+    """Figures 15 and 17-20 on random orientations; returns (success, lifted and held) by policy name."""
     out, span = study.out, (-study.s.span_deg / 2, study.s.span_deg / 2)
     entries = [("nearest_neighbour", "15", "nearest neighbour (full state: tube orientation)", PAPER_NEAREST,
                 "90.8 %")]
     entries += [(n.name, n.paper_figure, f"{n.hidden_layers}x{n.width}, inputs {n.selector}", n.paper_success,
                  n.paper_note) for n in study.s.networks]
-    rates, rows, text = {}, [], []
+    rates, held, rows, text = {}, {}, [], []
     for name, fig, what, paper, note in entries:
         res = study.results("random", name)
-        rates[name] = fg.rate(res)
+        rates[name], held[name] = fg.rate(res), fg.held_rate(res)
         path = out / "figures" / f"fig{fig}_{name}.png"
         fg.plot_map_grid([(what, res, study.angles)], path, f"Fig. {fig}: {name} on random orientations", span)
-        rows.append([f"fig. {fig}", name, what, fg.pct(rates[name]), note])
+        rows.append([f"fig. {fig}", name, what, fg.pct(rates[name]), fg.pct(held[name]), note])
         text.append(f"![](figures/{path.name})")
-    table = fg.markdown_table(["paper figure", "policy", "what", "ours (random orientations)", "paper"], rows)
+    table = fg.markdown_table(["paper figure", "policy", "what", "ours (random orientations)",
+                               "ours, lifted and held at any angle (the paper's rule)", "paper"], rows)
     atomic_text(out / "tables" / "global_policies.md", table)
     sections.append(
         "## Global policies on random orientations (paper figures 15, 17-20)\n\n"
         f"{study.s.trials} headings uniform over ±{study.s.span_deg / 2:g}° (the same headings and initial-state "
-        "seeds for every policy); black lines mark the conditions.\n\n" + "\n\n".join(text) + "\n\n" + table)
-    return rates
+        "seeds for every policy); black lines mark the conditions. Success is our rule (lifted, held and "
+        "within 20° of x); the paper counts a tube lifted and held at any angle (section 7.1), which the "
+        "second column counts.\n\n" + "\n\n".join(text) + "\n\n" + table)
+    return rates, held
 
 
 def training_section(study: Study, sections: list[str]) -> None:
@@ -202,9 +206,10 @@ def write_report(study: Study) -> dict:
     """All figures and tables, report.md and summary.json; returns the summary."""
     sections: list[str] = []
     cond = condition_figures(study, sections)
-    globals_ = global_figures(study, sections)
+    globals_, held = global_figures(study, sections)
     best = study.best_local()
     globals_["best_local"] = cond["fig14_local_range"][best]
+    held["best_local"] = fg.held_rate(study.results("fig14_local_range", f"c{best:02d}"))
     training_section(study, sections)
     cv = cross_validation(study, sections, cond["fig14_local_range"], globals_)
     caveat = caveat_section(study, sections, globals_, best)
@@ -212,6 +217,8 @@ def write_report(study: Study) -> dict:
         "nearest_neighbor_success": globals_["nearest_neighbour"],
         **{f"{n.name}_success": globals_[n.name] for n in study.s.networks},
         "best_local_success": globals_["best_local"], "best_local_condition": best,
+        "paper_rule_success": {("nearest_neighbor" if k == "nearest_neighbour" else k) + "_success": v
+                               for k, v in held.items()},
         "paper": {"nearest_neighbor_success": PAPER_NEAREST, "nn_blind_touch_success": 0.74},
         "conditions_deg": study.angles,
         "demo_neighbourhood_success": cond["fig12a_demo"], "local_neighbourhood_success": cond["fig12b_local"],
@@ -227,14 +234,17 @@ def write_report(study: Study) -> dict:
 
 def _report_text(study: Study, summary: dict, sections: list[str]) -> str:
     s = study.s
+    held = summary["paper_rule_success"]
     rows = [["nearest neighbour, random orientations (fig. 15)", fg.pct(summary["nearest_neighbor_success"]),
-             "90.8 %", ">= 90 %"]]
+             fg.pct(held["nearest_neighbor_success"]), "90.8 %", ">= 90 %"]]
     rows += [[f"{n.name}: {n.hidden_layers}x{n.width}, inputs {n.selector} (fig. {n.paper_figure})",
-              fg.pct(summary[f"{n.name}_success"]), n.paper_note, ISSUE_TARGETS.get(n.name, "")]
-             for n in s.networks]
+              fg.pct(summary[f"{n.name}_success"]), fg.pct(held[f"{n.name}_success"]), n.paper_note,
+              ISSUE_TARGETS.get(n.name, "")] for n in s.networks]
     rows.append([f"best single local policy, c{summary['best_local_condition']:02d} (fig. 14)",
-                 fg.pct(summary["best_local_success"]), "well below the networks", "well below nearest neighbour"])
-    head = fg.markdown_table(["figure", "ours", "paper", "issue target"], rows)
+                 fg.pct(summary["best_local_success"]), fg.pct(held["best_local_success"]), "well below the networks",
+                 "well below nearest neighbour"])
+    head = fg.markdown_table(["figure", "ours", "ours, lifted and held at any angle (paper's rule)", "paper",
+                              "issue target"], rows)
     return (f"# Generalisation across tube orientations (paper section 8)\n\n"
             f"{s.conditions} conditions over {s.span_deg:g}° ({', '.join(f'{a:+.0f}°' for a in study.angles)}), "
             f"{s.iterations} iterations of N = {s.samples} per local policy (KL step {s.kl_step:g} per time step, `--kl-step`), {s.trials} trials per evaluation, "

@@ -208,3 +208,29 @@ def test_gain_augmentation_fits_the_controller_away_from_its_samples_better():
         pred = np.concatenate([[controller.mean(t, s.states[t], {}) for t in range(T)] for s in probe])
         errors[copies] = float(np.sqrt(np.mean((np.clip(pred, -1, 1) - truth) ** 2)))
     assert errors[8] < 0.7 * errors[0], errors
+
+
+def test_an_ensemble_is_one_mlp_that_outputs_its_members_mean():
+    from adroit_policy_node.nn_policy import MLPConfig, build_mlp, module_from_policy, policy_from_module
+
+    rng = np.random.default_rng(3)
+    n_in, du = 9, 4
+    members = [policy_from_module(build_mlp(n_in, du, MLPConfig(3, 6), seed=s), rng.normal(size=n_in),
+                                  rng.uniform(0.5, 2.0, n_in), SELECTOR_FULL_STATE) for s in range(3)]
+    merged = ds.ensemble(members)
+    assert [w.shape for w in merged.weights] == [(18, n_in), (18, 18), (18, 18), (du, 18)]
+    feats = rng.normal(size=(25, n_in))
+
+    def outputs(policy):
+        z = torch.from_numpy((feats - policy.input_mean) / policy.input_std)
+        return module_from_policy(policy)(z).detach().numpy()
+
+    each = [outputs(m) for m in members]
+    np.testing.assert_allclose(outputs(merged), np.mean(each, axis=0), atol=1e-12)
+    assert np.abs(each[0] - each[1]).max() > 1e-3  # the members differ, so the mean is not any one of them
+    assert ds.ensemble(members[:1]).weights[0].shape == (6, n_in)
+    with pytest.raises(ValueError, match="share the selector"):
+        ds.ensemble([members[0], policy_from_module(build_mlp(n_in, du, MLPConfig(2, 6)), np.zeros(n_in),
+                                                    np.ones(n_in), SELECTOR_FULL_STATE)])
+    with pytest.raises(ValueError, match="no member"):
+        ds.ensemble([])

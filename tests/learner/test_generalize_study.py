@@ -54,7 +54,7 @@ def reduced(tmp_path, **changes) -> StudySettings:
 
 
 def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
-    settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2, kl_step=0.2)
+    settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2, nn_ensemble=1, kl_step=0.2)
     summary = Study(settings).run()
     out = settings.out
     for key in ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
@@ -162,3 +162,23 @@ def test_the_papers_rule_counts_a_lifted_held_tube_at_any_angle():
     assert rate(rows) == pytest.approx(1 / 8)  # ours: lifted, held and along x
     assert held_rate(rows) == pytest.approx(2 / 8)  # the paper's: lifted and held, any angle
     assert held_rate([]) == 0.0
+
+
+def test_reduced_study_with_ensembles_deploys_the_mean_of_every_training(tmp_path):
+    from adroit_learner_node.generalize.distill import ensemble
+    from adroit_policy_node.policy_files import load_policy
+
+    settings = reduced(tmp_path, nn_ensemble=2, trials=1, networks=tuple(replace(n, hidden_layers=1, width=8)
+                                                                          for n in NETWORKS))
+    summary = Study(settings).run()
+    out = settings.out
+    for name in ("nn_full", "nn_blind_touch", "nn_small", "nn_proprio"):
+        members = [load_policy(out / "networks" / f"{name}_seed{j}.npz") for j in range(2)]
+        deployed = load_policy(out / "policies" / f"{name}.npz")
+        assert deployed.weights[0].shape[0] == 16 and not np.array_equal(members[0].weights[0], members[1].weights[0])
+        assert all(np.array_equal(a, b) for a, b in zip(deployed.weights, ensemble(members).weights))
+        record = json.loads((out / "networks" / f"{name}.json").read_text())
+        assert record["ensemble_members"] == 2 and len(set(record["member_seeds"])) == 2
+    assert "`--nn-ensemble`" in (out / "report.md").read_text() and summary["settings"]["nn_ensemble"] == 2
+    with pytest.raises(ValueError, match="choose one"):
+        reduced(tmp_path, nn_ensemble=2, nn_seeds=2)

@@ -301,3 +301,47 @@ def distill(samples: Sequence[Sample], policies: Sequence[LinearGaussianPolicy],
     data = augment_dataset(data, samples, policies, layout, config.augment, config.augment_scale, config.seed)
     module, mean, std, report = train(data, config)
     return policy_from_module(module, mean, std, config.selector), report
+
+
+def ensemble(members: Sequence[NeuralNetworkPolicy]) -> NeuralNetworkPolicy:
+    """One MLP whose output is the mean of the members' outputs (same depth, inputs and selector).
+
+    The members become parallel blocks: the first layers are stacked (each folded onto the
+    first member's input normalisation), the hidden layers are block-diagonal and the last
+    layers sit side by side, scaled by 1/K. ReLU acts element-wise, so every block computes
+    its member exactly, and the payload stays a plain `NeuralNetworkPolicy` that any
+    controller runs.
+    """
+    if not members:
+        raise ValueError("ensemble: no member networks")
+    first = members[0]
+    if any(m.selector != first.selector or len(m.weights) != len(first.weights)
+           or m.weights[0].shape[1] != first.weights[0].shape[1] or m.weights[-1].shape[0] != first.weights[-1].shape[0]
+           for m in members):
+        raise ValueError("ensemble: members must share the selector, the depth and the input and output sizes")
+    mean, std = first.input_mean, first.input_std
+    # z_k = (f - mean_k) / std_k = z_0 * std_0 / std_k + (mean_0 - mean_k) / std_k
+    firsts = [(m.weights[0] * (std / m.input_std), m.biases[0] + m.weights[0] @ ((mean - m.input_mean) / m.input_std))
+              for m in members]
+    weights = [np.concatenate([w for w, _ in firsts])]
+    biases = [np.concatenate([b for _, b in firsts])]
+    for layer in range(1, len(first.weights) - 1):
+        weights.append(_block_diag([m.weights[layer] for m in members]))
+        biases.append(np.concatenate([m.biases[layer] for m in members]))
+    if len(first.weights) > 1:
+        weights.append(np.concatenate([m.weights[-1] for m in members], axis=1) / len(members))
+        biases.append(np.mean([m.biases[-1] for m in members], axis=0))
+    else:  # a single linear layer: the mean of the members' maps
+        weights, biases = [np.mean([w for w, _ in firsts], axis=0)], [np.mean([b for _, b in firsts], axis=0)]
+    return NeuralNetworkPolicy(weights=tuple(weights), biases=tuple(biases), input_mean=mean, input_std=std,
+                               selector=first.selector, chol=first.chol, version=first.version)
+
+
+def _block_diag(blocks: Sequence[np.ndarray]) -> np.ndarray:
+    rows, cols = sum(b.shape[0] for b in blocks), sum(b.shape[1] for b in blocks)
+    out = np.zeros((rows, cols))
+    r = c = 0
+    for b in blocks:
+        out[r:r + b.shape[0], c:c + b.shape[1]] = b
+        r, c = r + b.shape[0], c + b.shape[1]
+    return out

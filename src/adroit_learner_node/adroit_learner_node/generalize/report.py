@@ -120,7 +120,19 @@ def training_section(study: Study, sections: list[str]) -> None:
            "regression is `--nn-augment 0`); " if study.s.nn_augment else " (`--nn-augment 0`: plain regression, "
            "as the paper); ") +
         f"{int(round(100 * 0.15))} % of the trajectories held out; early stopping on the validation loss.\n\n"
-        + selection_text(study, reports) + "![](figures/training.png)\n\n" + table)
+        + selection_text(study, reports) + ensemble_text(study, reports) + "![](figures/training.png)\n\n" + table)
+
+
+def ensemble_text(study: Study, reports: dict) -> str:
+    """With `--nn-ensemble` > 1: what the ensembles are and their members' validation losses."""
+    k = study.s.nn_ensemble
+    if k == 1:
+        return ""
+    parts = [f"{name}: " + " / ".join(f"{v:.3g}" for v in rep["member_best_val_loss"]) for name, rep in reports.items()]
+    return (f"Each network is the mean of {k} trainings with different seeds (split, initialisation, batch order "
+            f"and augmentation), merged into one ReLU MLP {k} times as wide whose blocks compute the members "
+            "exactly (`--nn-ensemble`, ours; `--nn-ensemble 1` trains one network, as the paper). The curves and "
+            "the table show the first member; the members' kept validation MSE: " + "; ".join(parts) + ".\n\n")
 
 
 def selection_text(study: Study, reports: dict) -> str:

@@ -16,7 +16,8 @@ its artefacts atomically and skipped when they exist (``--resume``):
    learning starts from, the demonstration's teleop law (``start.npz``);
 3. samples: `nn_samples` episodes of each local policy from its own initial
    state, with its exploration noise times `nn_noise_scale` (``conditions/cNN/samples.npz``);
-4. networks: the four networks of `NETWORKS` distilled from them (`distill`);
+4. networks: the four networks of `NETWORKS` distilled from them (`distill`), each the
+   ensemble of `nn_ensemble` trainings (``networks/<name>_seedJ.npz``, merged into ``policies/<name>.npz``);
 5. evaluations (``evals/<name>/<label>.jsonl``): see `Study.evaluations`;
 6. figures, tables, ``report.md`` and ``summary.json`` (always rewritten).
 
@@ -98,6 +99,9 @@ class StudySettings:
         nn_seeds, nn_select_trials: each network is trained with `nn_seeds` seeds, and the one
             that succeeds most often in `nn_select_trials` closed-loop trials on headings of its
             own (not the evaluations') is kept; 1 = a single training, no selection.
+        nn_ensemble: each network is the mean of this many trainings (seeds as `nn_seeds`
+            uses them), merged into one wider MLP (`distill.ensemble`; ours, the paper trains
+            one); 1 = a single training. Not together with `nn_seeds` > 1.
         horizon: episode length T, steps of 50 ms (default: the demonstration's, 120).
         init_noise: initial-state noise of every trial, fraction of each variable's range.
         caveat_noise: the randomised initial state of the caveat study (hand joints and
@@ -127,6 +131,7 @@ class StudySettings:
     nn_augment_scale: float = 1.0
     nn_seeds: int = 1
     nn_select_trials: int = 30
+    nn_ensemble: int = 3
     horizon: int | None = None
     init_noise: float = 0.01
     caveat_noise: float = 0.05
@@ -154,8 +159,18 @@ class StudySettings:
         if not (1 <= self.nn_seeds <= 10 and self.nn_select_trials >= 1):
             raise ValueError(f"--nn-seeds in 1..10 and --nn-select-trials >= 1 expected, got "
                              f"{self.nn_seeds}, {self.nn_select_trials}")
+        if not 1 <= self.nn_ensemble <= 10:
+            raise ValueError(f"--nn-ensemble: expected 1..10, got {self.nn_ensemble}")
+        if self.nn_ensemble > 1 and self.nn_seeds > 1:
+            raise ValueError("--nn-ensemble and --nn-seeds: choose one (an ensemble keeps every training, "
+                             "selection keeps one); set the other to 1")
         if self.conditions * self.nn_samples < 2:
             raise ValueError("the validation split needs at least two training trajectories")
+
+    @property
+    def trainings(self) -> int:
+        """Trainings per network: the selection's candidates or the ensemble's members."""
+        return max(self.nn_seeds, self.nn_ensemble)
 
     @property
     def cell_trials(self) -> int:
@@ -422,7 +437,7 @@ class Study:
         if s.nn_seeds > 1:
             n_eval += len(s.networks) * s.nn_seeds * s.nn_select_trials
         return (s.conditions * (u["demo"] + u["iteration"] * s.iterations + s.nn_samples)
-                + u["network"] * len(s.networks) * s.nn_seeds + n_eval)
+                + u["network"] * len(s.networks) * s.trainings + n_eval)
 
     # stages
     def demos(self, pool: tr.TrialPool, progress: Progress) -> None:
@@ -488,8 +503,8 @@ class Study:
                              augment_scale=self.s.nn_augment_scale)
 
     def candidate(self, name: str, j: int) -> tuple[Path, Path]:
-        """(policy, training report) of a network's j-th training; with one seed, the network's own files."""
-        if self.s.nn_seeds == 1:
+        """(policy, training report) of a network's j-th training; with one training, the network's own files."""
+        if self.s.trainings == 1:
             return self.net_policy(name), self.out / "networks" / f"{name}.json"
         return self.out / "networks" / f"{name}_seed{j}.npz", self.out / "networks" / f"{name}_seed{j}.json"
 
@@ -521,13 +536,30 @@ class Study:
         data = [(str(self.path(i, "samples.npz")), str(self.path(i, "local.npz"))) for i in range(self.s.conditions)]
         jobs = [dict(data=data, config=self.distill_config(n, j), policy=str(self.candidate(n.name, j)[0]),
                      report=str(self.candidate(n.name, j)[1]), network_samples=self.s.network_samples)
-                for n in self.s.networks for j in range(self.s.nn_seeds)]
+                for n in self.s.networks for j in range(self.s.trainings)]
         pending = [j for j in jobs if not (Path(j["policy"]).exists() and Path(j["report"]).exists())]
         progress.advance("network", len(jobs) - len(pending))
         pool.map(train_job, pending, lambda: progress.advance("network"))
         if self.s.nn_seeds > 1:
             self.select_networks(pool, progress)
+        if self.s.nn_ensemble > 1:
+            self.merge_networks()
         self.nearest_neighbour()
+
+    def merge_networks(self) -> None:
+        """Each network as the ensemble of its trainings (policies/<name>.npz); its record lists the members'."""
+        from adroit_learner_node.generalize.distill import ensemble
+        from adroit_policy_node.policy_files import load_policy
+
+        for n in self.s.networks:
+            members = [self.candidate(n.name, j) for j in range(self.s.nn_ensemble)]
+            reports = [json.loads(report.read_text()) for _, report in members]
+            record = {**reports[0], "ensemble_members": len(members),
+                      "member_best_val_loss": [r["best_val_loss"] for r in reports],
+                      "member_seeds": [r["config"]["seed"] for r in reports]}
+            atomic_text(self.out / "networks" / f"{n.name}.json", json.dumps(record, indent=1) + "\n")
+            if not self.net_policy(n.name).exists():
+                atomic_policy(self.net_policy(n.name), ensemble([load_policy(policy) for policy, _ in members]))
 
     def nearest_neighbour(self) -> Path:
         """The nearest-neighbour set over the local policies, keyed by each demonstration's initial obj_rot."""
@@ -656,6 +688,9 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default %(default)s: one, no selection)")
     parser.add_argument("--nn-select-trials", type=int, default=d.nn_select_trials,
                         help="closed-loop trials per candidate on headings of their own (default %(default)s)")
+    parser.add_argument("--nn-ensemble", type=int, default=d.nn_ensemble,
+                        help="trainings averaged into each network (one wider MLP); 1 = a single "
+                             "training, as the paper (default %(default)s)")
     parser.add_argument("--max-epochs", type=int, default=d.max_epochs, help="training bound (default %(default)s)")
     parser.add_argument("--network-samples", choices=NETWORK_SAMPLES, default=d.network_samples,
                         help="episodes the networks learn from: those that pick the tube up, or all "

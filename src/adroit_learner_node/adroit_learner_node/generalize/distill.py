@@ -45,6 +45,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
+from scipy.linalg import block_diag
 from torch import nn
 
 from adroit_msgs_py.layout import StateLayout
@@ -323,25 +324,16 @@ def ensemble(members: Sequence[NeuralNetworkPolicy]) -> NeuralNetworkPolicy:
     # z_k = (f - mean_k) / std_k = z_0 * std_0 / std_k + (mean_0 - mean_k) / std_k
     firsts = [(m.weights[0] * (std / m.input_std), m.biases[0] + m.weights[0] @ ((mean - m.input_mean) / m.input_std))
               for m in members]
-    weights = [np.concatenate([w for w, _ in firsts])]
-    biases = [np.concatenate([b for _, b in firsts])]
-    for layer in range(1, len(first.weights) - 1):
-        weights.append(_block_diag([m.weights[layer] for m in members]))
-        biases.append(np.concatenate([m.biases[layer] for m in members]))
-    if len(first.weights) > 1:
+    if len(first.weights) == 1:  # a single linear layer: the mean of the members' maps
+        weights, biases = [np.mean([w for w, _ in firsts], axis=0)], [np.mean([b for _, b in firsts], axis=0)]
+    else:
+        weights = [np.concatenate([w for w, _ in firsts])]
+        biases = [np.concatenate([b for _, b in firsts])]
+        for layer in range(1, len(first.weights) - 1):
+            weights.append(block_diag(*(m.weights[layer] for m in members)))
+            biases.append(np.concatenate([m.biases[layer] for m in members]))
         weights.append(np.concatenate([m.weights[-1] for m in members], axis=1) / len(members))
         biases.append(np.mean([m.biases[-1] for m in members], axis=0))
-    else:  # a single linear layer: the mean of the members' maps
-        weights, biases = [np.mean([w for w, _ in firsts], axis=0)], [np.mean([b for _, b in firsts], axis=0)]
     return NeuralNetworkPolicy(weights=tuple(weights), biases=tuple(biases), input_mean=mean, input_std=std,
                                selector=first.selector, chol=first.chol, version=first.version)
 
-
-def _block_diag(blocks: Sequence[np.ndarray]) -> np.ndarray:
-    rows, cols = sum(b.shape[0] for b in blocks), sum(b.shape[1] for b in blocks)
-    out = np.zeros((rows, cols))
-    r = c = 0
-    for b in blocks:
-        out[r:r + b.shape[0], c:c + b.shape[1]] = b
-        r, c = r + b.shape[0], c + b.shape[1]
-    return out

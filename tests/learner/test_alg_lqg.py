@@ -74,12 +74,70 @@ def test_backward_pass_with_kl_term_off_is_the_riccati_solution():
     dyn, cost = lq_problem(rng)
     T, dx = dyn.f.shape
     K, k, P, p, s = riccati(dyn, cost)
-    problem = traj_opt.DualProblem(cost, dyn, vague_controller(T, dx, cost.cz.shape[1] - dx), TrajOptConfig())
-    bw = lqg.backward(cost.Czz / 1.0 + problem.M, cost.cz + problem.v, cost.Cxx_final, cost.cx_final, dyn)
+    M, v = traj_opt.policy_quadratic(vague_controller(T, dx, cost.cz.shape[1] - dx))
+    bw = lqg.backward(cost.Czz / 1.0 + M, cost.cz + v, cost.Cxx_final, cost.cx_final, dyn)
     np.testing.assert_allclose(bw.K, K, rtol=0, atol=1e-8)
     np.testing.assert_allclose(bw.k, k, rtol=0, atol=1e-8)
     np.testing.assert_allclose(bw.Vxx, P, rtol=0, atol=1e-8)
     np.testing.assert_allclose(bw.vx, p, rtol=0, atol=1e-8)
+
+
+def absolute_solve(cost: QuadraticCost, dyn: LinearDynamics, prev: LinearGaussianController, eta: float):
+    """The dual's solution in absolute coordinates: the backward pass on C/eta + M, c/eta + v."""
+    M, v = traj_opt.policy_quadratic(prev)
+    bw = lqg.backward(cost.Czz / eta + M, cost.cz / eta + v, cost.Cxx_final / eta, cost.cx_final / eta, dyn)
+    return LinearGaussianController.from_covariance(bw.K, bw.k, bw.cov)
+
+
+@pytest.mark.parametrize("eta", [0.3, 3.0, 30.0])
+def test_the_dual_solved_in_deviation_coordinates_is_the_absolute_solution(eta):
+    rng = np.random.default_rng(12)
+    dyn, cost = lq_problem(rng)
+    prev = random_controller(rng, *dyn.f.shape, 2)
+    new, ref = traj_opt.DualProblem(cost, dyn, prev, TrajOptConfig()).solve(eta), absolute_solve(cost, dyn, prev, eta)
+    for a, b in ((new.K, ref.K), (new.k, ref.k), (new.cov, ref.cov)):
+        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-10 * np.abs(b).max())
+
+
+def mp_gains(cost: QuadraticCost, dyn: LinearDynamics, prev: LinearGaussianController, eta: float) -> np.ndarray:
+    """(T, du, dx) gains of the dual's solution at `eta`, in 50-digit arithmetic (mpmath)."""
+    import mpmath as mp
+
+    M, _ = traj_opt.policy_quadratic(prev)
+    dx = dyn.f.shape[1]
+    with mp.workdps(50):
+        e = mp.mpf(eta)
+        V, gains = mp.matrix(cost.Cxx_final.tolist()) / e, []
+        for t in reversed(range(len(M))):
+            F = mp.matrix(dyn.F[t].tolist())
+            Q = mp.matrix(cost.Czz[t].tolist()) / e + mp.matrix(M[t].tolist()) + F.T * V * F
+            K = -(mp.inverse(Q[dx:, dx:]) * Q[dx:, :dx])
+            V = Q[:dx, :dx] + Q[:dx, dx:] * K
+            V = (V + V.T) / 2
+            gains.append(np.array(K.tolist(), dtype=float))
+    return np.array(gains[::-1])
+
+
+def test_deviation_coordinates_keep_the_update_precise_under_a_stiff_previous_controller():
+    """Large gains and a small exploration noise (the teleop's start: |K_hat| ~ 1e2, P ~ 1e5) at a large
+    eta: in absolute coordinates the value function is the difference of terms ~ K_hat^T P K_hat,
+    and its rounding error is of the order of the update itself."""
+    rng = np.random.default_rng(1)
+    dx, du, T = 4, 2, 30
+    dyn, cost = lq_problem(rng, dx, du, T)
+    A = 0.9 * np.eye(dx) + 0.1 * rng.standard_normal((T, dx, dx))
+    dyn = LinearDynamics(np.concatenate([A, 0.1 * rng.standard_normal((T, dx, du))], axis=2), dyn.f, dyn.cov,
+                         dyn.x0_mean, dyn.x0_cov)
+    prev = LinearGaussianController.from_covariance(100.0 * rng.standard_normal((T, du, dx)),
+                                                    rng.standard_normal((T, du)),
+                                                    np.broadcast_to(1e-5 * np.eye(du), (T, du, du)).copy())
+    eta = 1e6
+    exact = mp_gains(cost, dyn, prev, eta)
+    scale = np.abs(exact - prev.K).max()
+    err_new = np.abs(traj_opt.DualProblem(cost, dyn, prev, TrajOptConfig()).solve(eta).K - exact).max() / scale
+    err_abs = np.abs(absolute_solve(cost, dyn, prev, eta).K - exact).max() / scale
+    assert err_new < 1e-6
+    assert err_new < err_abs / 4
 
 
 def test_forward_pass_cost_of_the_lqr_controller_equals_the_riccati_cost_to_go():

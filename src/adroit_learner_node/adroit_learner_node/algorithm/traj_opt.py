@@ -10,6 +10,19 @@ the cost l/eta - log p_hat(u|x); with
 
 the backward pass runs on C_t/eta + M_t, c_t/eta + v_t (terminal: C_T/eta).
 
+It runs in the coordinates of the previous controller's deviation, y = [x; w] with
+u = K_hat x + k_hat + w (`DualProblem`): there -log p_hat(u|x) = 1/2 w^T P w has no
+x terms, the dynamics become x' = F S y + (F o + f) with S = [[I, 0], [K_hat, I]],
+o = [0; k_hat], and the cost 1/2 y^T S^T C S y + y^T S^T (C o + c). The solution is the
+same controller (K = K_hat + K_w, k = k_hat + k_w, cov = Q_ww^{-1}), but computed
+without the cancellation the absolute coordinates suffer: there, with the teleop's
+gains (|K_hat| ~ 1e2) and a small exploration noise (P ~ 1e5), Q_xx and
+Q_xu Q_uu^{-1} Q_ux are both ~K_hat^T P K_hat ~ 1e9 while their difference, the
+value function, is the cost-to-go over eta; at the large eta a small KL budget needs,
+the value is lost in their rounding error, which the fitted dynamics then amplify
+backwards until Q_uu is indefinite at every eta (measured on the pickup: every update
+kept the previous controller).
+
 KL: since both trajectory distributions share dynamics and p(x_0),
 KL(p || p_hat) = sum_t E_{x_t ~ p}[KL(p(u|x_t) || p_hat(u|x_t))], and for Gaussians
 with dK = K - K_hat, dk = k - k_hat, x_t ~ N(mu_t, S_t):
@@ -119,14 +132,27 @@ class DualProblem:
     def __init__(self, cost: QuadraticCost, dyn: LinearDynamics, prev: LinearGaussianController,
                  config: TrajOptConfig) -> None:
         self.cost, self.dyn, self.prev, self.config = cost, dyn, prev, config
-        self.M, self.v = policy_quadratic(prev)     # independent of eta: computed once
         self.raises = 0
+        # Everything independent of eta, in the deviation coordinates y = [x; w] (module docstring).
+        T, du, dx = prev.K.shape
+        S = np.broadcast_to(np.eye(dx + du), (T, dx + du, dx + du)).copy()
+        S[:, dx:, :dx] = prev.K
+        o = np.zeros((T, dx + du))
+        o[:, dx:] = prev.k
+        St = np.swapaxes(S, 1, 2)
+        self.Cyy = St @ cost.Czz @ S
+        self.cy = np.einsum("tji,tj->ti", S, np.einsum("tij,tj->ti", cost.Czz, o) + cost.cz)
+        self.policy_term = np.zeros_like(self.Cyy)
+        self.policy_term[:, dx:, dx:] = prev.precision
+        self.dyn_y = LinearDynamics(dyn.F @ S, dyn.f + np.einsum("tij,tj->ti", dyn.F, o), dyn.cov,
+                                    dyn.x0_mean, dyn.x0_cov)
 
     def solve(self, eta: float) -> LinearGaussianController:
         """The controller at exactly `eta`; raises `NotPositiveDefinite`."""
         c = self.cost
-        bw = backward(c.Czz / eta + self.M, c.cz / eta + self.v, c.Cxx_final / eta, c.cx_final / eta, self.dyn)
-        return LinearGaussianController.from_covariance(bw.K, bw.k, bw.cov)
+        bw = backward(self.Cyy / eta + self.policy_term, self.cy / eta, c.Cxx_final / eta, c.cx_final / eta,
+                      self.dyn_y)
+        return LinearGaussianController.from_covariance(self.prev.K + bw.K, self.prev.k + bw.k, bw.cov)
 
     def trial(self, eta: float) -> Trial:
         """The controller at the smallest eta >= `eta` that is PD, with its marginals and KL."""

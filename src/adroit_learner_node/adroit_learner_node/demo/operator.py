@@ -28,9 +28,10 @@ The strategy, in phases (times in s, see `Strategy`):
 Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
 (found at 0 deg), `TURNED` (later curling, the wrist turned to its limit; found
 at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
--27, -9, 9, 27 and 45 deg (those at -81 and -63 grasp with the wrist turned clockwise
+-27, -9, 9, 27 and 45 deg (those at -81, -63 and -45 grasp with the wrist turned clockwise
 and turn the tube back while lifting; the one at 45 also cups the little finger's
-metacarpal); a heading gets the strategy practised nearest to it.
+metacarpal); a heading gets the strategy practised nearest to it. All but those at -9 and 9
+were last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth round).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 
@@ -112,30 +113,33 @@ TURNED = Strategy(wrist_dev=0.14, thumb_opp=0.79, thumb_flex=0.86, thumb_j1=0.18
 """Tube turned counter-clockwise: wrist turned toward it, thumb and curl later (found at 15 deg)."""
 PRACTISED: tuple[tuple[float, Strategy], ...] = (
     (-81.0, Strategy(
-        wrist_dev=-0.524, thumb_opp=0.6700147495169967, thumb_flex=1.0389385846924228,
-        thumb_j1=-0.05089524074498829, thumb_j0=-0.5079172792912429, thumb_s=2.1774429886630715,
-        curl_mcp=0.7856288227137569, curl_pip=1.571, curl_start_s=0.05803742608500796,
-        curl_s=1.1622463574423343, wrist_flex=0.008578324916868288, spread=0.10738089969615336, lift=-0.785,
-        lift_start_s=2.7392969585528095, lift_s=1.1730109127777786, turn=0.6325339061637137,
-        turn_start_s=3.8608089334121427, turn_s=0.7924821228097837)),
+        wrist_dev=-0.524, thumb_opp=0.5260552941200606, thumb_flex=1.0354981196940731,
+        thumb_j1=-0.06172017974303069, thumb_j0=-0.6687851509995437, thumb_s=2.60598700203749,
+        curl_mcp=0.7262265645832134, curl_pip=1.571, curl_start_s=0.13338346842476326,
+        curl_s=0.7871663343535182, wrist_flex=0.1775666236099782, spread=0.10738089969615336, lift=-0.785,
+        lift_start_s=2.930301266670205, lift_s=1.7382709587764982, turn=0.6990000000000001,
+        turn_start_s=3.665283447831371, turn_s=0.7967534103723208, lf_cup=0.013631034600718045)),
     (-63.0, Strategy(
-        wrist_dev=-0.2684503154488498, thumb_opp=0.8004725949943708, thumb_flex=1.2106287967724527,
-        thumb_j1=0.524, thumb_j0=-0.22696868698930947, thumb_s=0.7047385654379724, curl_mcp=0.5750376200108207,
-        curl_pip=1.4182070161291833, curl_start_s=3.0, curl_s=2.301038550789399, wrist_flex=0.5324894403915842,
-        spread=0.1429251555162248, lift=-0.785, lift_start_s=3.8150202103668316, lift_s=0.656663526385493,
-        turn=0.4434503154488498, turn_start_s=3.3689996043177275, turn_s=1.5693614222280639)),
+        wrist_dev=-0.27262631470515447, thumb_opp=0.8004725949943708, thumb_flex=1.2106287967724527,
+        thumb_j1=0.47790225679290704, thumb_j0=-0.22696868698930947, thumb_s=0.6111296565944474,
+        curl_mcp=0.5750376200108207, curl_pip=1.4182070161291833, curl_start_s=3.0,
+        curl_s=2.301038550789399, wrist_flex=0.48485077745640937, spread=0.1471819977164863, lift=-0.785,
+        lift_start_s=3.8150202103668316, lift_s=0.7245832767373964, turn=0.4434503154488498,
+        turn_start_s=3.3689996043177275, turn_s=1.5693614222280639, lf_cup=0.0)),
     (-45.0, Strategy(
-        wrist_dev=0.1616957574221798, thumb_opp=0.79, thumb_flex=0.8987241356639475,
-        thumb_j1=0.2666270138151345, thumb_j0=-0.2975045356922343, thumb_s=1.9009648832196624,
-        curl_mcp=0.5960843785422263, curl_pip=1.0631782277881, curl_start_s=1.9644878986524925,
-        curl_s=0.4189431339364481, wrist_flex=-0.09536191015410991, spread=0.3, lift=-0.3792207568700823,
-        lift_start_s=2.8938512882903797, lift_s=1.607533657372784)),
+        wrist_dev=-0.4232201492127391, thumb_opp=1.047, thumb_flex=1.242135416483149,
+        thumb_j1=0.2272017497347831, thumb_j0=-0.1453145139317704, thumb_s=1.2801365831089433,
+        curl_mcp=1.4467875264226027, curl_pip=0.8353628831385803, curl_start_s=2.744733420293688,
+        curl_s=1.1326180628765765, wrist_flex=0.23667056516061563, spread=0.05501173765113489, lift=-0.785,
+        lift_start_s=3.14083390371437, lift_s=0.5, turn=0.598220149212739, turn_start_s=3.832983585601317,
+        turn_s=1.075384846125575, lf_cup=0.08555585000764637)),
     (-27.0, Strategy(
-        wrist_dev=0.175, thumb_opp=0.8129943185645511, thumb_flex=1.0660097622384805,
-        thumb_j1=0.4257133736959419, thumb_j0=-0.21767149640404407, thumb_s=1.7361003699293227,
-        curl_mcp=0.8122156337995968, curl_pip=0.9798759761283159, curl_start_s=2.0185437882107125,
-        curl_s=0.7678327788760997, wrist_flex=-0.02, spread=0.19506909103356607, lift=-0.6488045549764706,
-        lift_start_s=3.356422370190702, lift_s=1.6435776298092981)),
+        wrist_dev=0.175, thumb_opp=0.9133613954691542, thumb_flex=1.309, thumb_j1=0.5159886463220318,
+        thumb_j0=-0.24336756451387023, thumb_s=1.2774223313197184, curl_mcp=0.7394350739164723,
+        curl_pip=1.0671938204728157, curl_start_s=2.4781791051424933, curl_s=1.140697626281827,
+        wrist_flex=-0.03621098889896328, spread=0.219250483897656, lift=-0.7657150351945832,
+        lift_start_s=3.752210727435721, lift_s=0.8057877305405104, turn=0.0,
+        turn_start_s=3.8662178283331388, turn_s=1.0243597324361593, lf_cup=0.0)),
     (-9.0, Strategy(
         wrist_dev=-0.015902473162373275, thumb_opp=0.8701733860970612, thumb_flex=1.309,
         thumb_j1=0.11620239246906933, thumb_j0=-0.10242801713862601, thumb_s=1.196611942551431,
@@ -149,23 +153,25 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         wrist_flex=0.057285397787934095, spread=0.2470346460342097, lift=-0.785,
         lift_start_s=3.752210727435721, lift_s=0.8597228070688183)),
     (27.0, Strategy(
-        wrist_dev=0.175, thumb_opp=0.6318296417452053, thumb_flex=1.309, thumb_j1=0.47364234848854075,
-        thumb_j0=-0.1053988190331461, thumb_s=1.8320382800182893, curl_mcp=0.7291545236237149,
-        curl_pip=1.172467751493096, curl_start_s=0.9404022679646133, curl_s=1.1708158919946472,
-        wrist_flex=0.3809391919670806, spread=0.22406724326246408, lift=-0.6571050430282049,
-        lift_start_s=3.559491768915699, lift_s=1.440508231084301)),
+        wrist_dev=0.175, thumb_opp=0.2328480536373842, thumb_flex=1.309, thumb_j1=0.43204775498200443,
+        thumb_j0=-0.21971571315857905, thumb_s=1.3644241427723254, curl_mcp=0.6783494206748737,
+        curl_pip=1.002726704941795, curl_start_s=1.0012767477666893, curl_s=0.866882331022625, wrist_flex=0.611,
+        spread=0.2004431710445611, lift=-0.7463699012928319, lift_start_s=3.3964157002914783,
+        lift_s=1.0744389879314333, turn=-0.05889636773747792, turn_start_s=4.065365390224746,
+        turn_s=0.4565585165929792, lf_cup=0.002453114731114696)),
     (45.0, Strategy(
-        wrist_dev=-0.08377609900210349, thumb_opp=1.047, thumb_flex=0.6166794597236424,
-        thumb_j1=0.21877930839639376, thumb_j0=-0.5924350706330189, thumb_s=1.2650202411886042,
-        curl_mcp=1.236322718427142, curl_pip=1.571, curl_start_s=1.1876905009339491, curl_s=0.2658421007232449,
-        wrist_flex=0.002517727662160907, spread=0.295352736538532, lift=-0.08203986494904054,
-        lift_start_s=3.774878230767391, lift_s=1.1355766398381513, turn=-0.3354798023960447,
-        turn_start_s=2.3855514557253317, turn_s=1.415126831685769, lf_cup=0.32427709151316403)),
+        wrist_dev=-0.11520793645757238, thumb_opp=0.9258300077609414, thumb_flex=0.7456289515479543,
+        thumb_j1=0.38687970003295713, thumb_j0=-0.4788433081567859, thumb_s=1.906492156534542,
+        curl_mcp=1.571, curl_pip=1.571, curl_start_s=1.273730607373923, curl_s=0.2,
+        wrist_flex=0.0071431945165183475, spread=0.245949884961908, lift=0.060540871149817765,
+        lift_start_s=3.7041066803893963, lift_s=0.6976253154760154, turn=-0.40879206354242764,
+        turn_start_s=2.0, turn_s=0.6729418474453612, lf_cup=0.318781455341796)),
 )
 """Strategies practised at other headings (deg), found by `adroit_learner_node.demo.practice`
 (a (1+1) evolution search over the `Strategy` parameters against the MuJoCo driver): first
-at the exact heading, then for robustness at nearby headings, and last scoring the open-loop
-replay of the demonstration with initial-state noise (docs/pickup.md). The values are kept
+at the exact heading, then for robustness at nearby headings, then scoring the open-loop
+replay of the demonstration with initial-state noise, and last under the teleop at five
+headings over the cell with initial-state noise (docs/pickup.md). The values are kept
 to full precision: contact makes the outcome sensitive to the last digits."""
 STRATEGIES: tuple[tuple[float, Strategy], ...] = tuple(sorted(((0.0, FRONT), (15.0, TURNED)) + PRACTISED))
 """(heading in deg a strategy was practised at, strategy), by heading."""

@@ -334,9 +334,15 @@ class Evaluation:
 
 
 class Progress:
-    """One tqdm bar over the whole study, in work units (about one episode each)."""
+    """One tqdm bar over the whole study, in work units (about one episode each).
 
-    UNITS = {"demo": 2.0, "iteration": 8.0, "network": 80.0, "episode": 1.0}
+    The weights are core-seconds per unit of work over those of an evaluation episode
+    (about 0.36 s), measured on the default study: a learning iteration of 5 samples about
+    3 s, one network training of the default size 130–220 s (early stopping decides; with 80,
+    the bar's time left read more than two hours during the networks stage).
+    """
+
+    UNITS = {"demo": 2.0, "iteration": 8.0, "network": 600.0, "episode": 1.0}
 
     def __init__(self, total: float):
         from tqdm import tqdm

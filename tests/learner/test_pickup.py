@@ -223,3 +223,19 @@ def test_a_turn_moves_the_wrist_after_the_grasp_and_practice_keeps_it_within_the
             m = practice.mutate(s, rng, 2.0)
             assert lo - 1e-12 <= m.wrist_dev + m.turn <= hi + 1e-12
             assert m.turn_start_s + m.turn_s <= 5.0 + 1e-12 and m.turn_s >= practice.BOUNDS["turn_s"][0]
+
+
+@pytest.mark.parametrize("heading", [-45.0, -27.0, 27.0])
+def test_the_strategies_searched_over_their_cell_succeed_across_it(heading):
+    """The fifth practice round's claim (docs/pickup.md): played under the teleop at five headings
+    over the ±9° cell, from two initial-state noise seeds (1 %), the strategy lifts the tube
+    square to x in at least 9 of the 10 rollouts it was searched on."""
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import STRATEGIES
+
+    strategy = dict(STRATEGIES)[heading]
+    rehearsal = practice.Rehearsal()
+    results = [rehearsal.play(strategy, heading + offset, seed, 0.01)
+               for offset in (-8.0, -4.0, 0.0, 4.0, 8.0) for seed in (1, 2)]
+    successes = sum(r is not None and r[0].success for r in results)
+    assert successes >= 9, (heading, successes)

@@ -103,7 +103,7 @@ def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float],
 
 
 def training_section(study: Study, sections: list[str]) -> None:
-    reports = {n.name: json.loads((study.out / "networks" / f"{n.name}.json").read_text()) for n in study.s.networks}
+    reports = {n.name: json.loads(study.net_report(n.name).read_text()) for n in study.s.networks}
     fg.plot_training(reports, study.out / "figures" / "training.png")
     rows = [[name, r["n_train"], r["n_val"], len(r["val_loss"]), r["best_epoch"], f"{r['initial_val_loss']:.4g}",
              f"{r['best_val_loss']:.4g}"] for name, r in reports.items()]

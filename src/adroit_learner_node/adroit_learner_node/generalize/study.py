@@ -391,6 +391,10 @@ class Study:
     def net_policy(self, name: str) -> Path:
         return self.out / "policies" / f"{name}.npz"
 
+    def net_report(self, name: str) -> Path:
+        """The deployed network's training record (the report reads it)."""
+        return self.out / "networks" / f"{name}.json"
+
     def eval_path(self, ev: Evaluation) -> Path:
         return self.out / "evals" / ev.group / f"{ev.label}.jsonl"
 
@@ -511,7 +515,7 @@ class Study:
     def candidate(self, name: str, j: int) -> tuple[Path, Path]:
         """(policy, training report) of a network's j-th training; with one training, the network's own files."""
         if self.s.trainings == 1:
-            return self.net_policy(name), self.out / "networks" / f"{name}.json"
+            return self.net_policy(name), self.net_report(name)
         return self.out / "networks" / f"{name}_seed{j}.npz", self.out / "networks" / f"{name}_seed{j}.json"
 
     def selection_evaluations(self) -> list[Evaluation]:
@@ -532,7 +536,7 @@ class Study:
             policy, report = self.candidate(n.name, best)
             record = {**json.loads(report.read_text()), "selection_success": rates, "selected": best,
                       "selection_trials": self.s.nn_select_trials}
-            atomic_text(self.out / "networks" / f"{n.name}.json", json.dumps(record, indent=1) + "\n")
+            atomic_text(self.net_report(n.name), json.dumps(record, indent=1) + "\n")
             if not self.net_policy(n.name).exists():
                 from adroit_policy_node.policy_files import load_policy
 
@@ -563,7 +567,7 @@ class Study:
             record = {**reports[0], "ensemble_members": len(members),
                       "member_best_val_loss": [r["best_val_loss"] for r in reports],
                       "member_seeds": [r["config"]["seed"] for r in reports]}
-            atomic_text(self.out / "networks" / f"{n.name}.json", json.dumps(record, indent=1) + "\n")
+            atomic_text(self.net_report(n.name), json.dumps(record, indent=1) + "\n")
             if not self.net_policy(n.name).exists():
                 atomic_policy(self.net_policy(n.name), ensemble([load_policy(policy) for policy, _ in members]))
 

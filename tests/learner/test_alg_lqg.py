@@ -57,6 +57,19 @@ def riccati(dyn: LinearDynamics, cost: QuadraticCost):
     return rev(Ks), rev(ks), rev(Ps), rev(ps), rev(ss)
 
 
+def policy_quadratic(prev: LinearGaussianController) -> tuple[np.ndarray, np.ndarray]:
+    """M (T, dz, dz) and v (T, dz) of -log p_hat(u|x) = 1/2 z^T M z + z^T v + const: the KL term in
+    absolute coordinates (traj_opt's module docstring), the reference the deviation coordinates are
+    checked against."""
+    P, K, k = prev.precision, prev.K, prev.k
+    PK = P @ K
+    KtPK = np.swapaxes(K, 1, 2) @ PK
+    M = np.block([[KtPK, -np.swapaxes(PK, 1, 2)], [-PK, P]])
+    Pk = np.einsum("tij,tj->ti", P, k)
+    v = np.concatenate([np.einsum("tji,tj->ti", K, Pk), -Pk], axis=1)
+    return M, v
+
+
 def vague_controller(T: int, dx: int, du: int) -> LinearGaussianController:
     """A previous controller with negligible precision: the KL term is switched off."""
     return LinearGaussianController.from_covariance(np.zeros((T, du, dx)), np.zeros((T, du)),
@@ -74,7 +87,7 @@ def test_backward_pass_with_kl_term_off_is_the_riccati_solution():
     dyn, cost = lq_problem(rng)
     T, dx = dyn.f.shape
     K, k, P, p, s = riccati(dyn, cost)
-    M, v = traj_opt.policy_quadratic(vague_controller(T, dx, cost.cz.shape[1] - dx))
+    M, v = policy_quadratic(vague_controller(T, dx, cost.cz.shape[1] - dx))
     bw = lqg.backward(cost.Czz / 1.0 + M, cost.cz + v, cost.Cxx_final, cost.cx_final, dyn)
     np.testing.assert_allclose(bw.K, K, rtol=0, atol=1e-8)
     np.testing.assert_allclose(bw.k, k, rtol=0, atol=1e-8)
@@ -84,7 +97,7 @@ def test_backward_pass_with_kl_term_off_is_the_riccati_solution():
 
 def absolute_solve(cost: QuadraticCost, dyn: LinearDynamics, prev: LinearGaussianController, eta: float):
     """The dual's solution in absolute coordinates: the backward pass on C/eta + M, c/eta + v."""
-    M, v = traj_opt.policy_quadratic(prev)
+    M, v = policy_quadratic(prev)
     bw = lqg.backward(cost.Czz / eta + M, cost.cz / eta + v, cost.Cxx_final / eta, cost.cx_final / eta, dyn)
     return LinearGaussianController.from_covariance(bw.K, bw.k, bw.cov)
 
@@ -103,7 +116,7 @@ def mp_gains(cost: QuadraticCost, dyn: LinearDynamics, prev: LinearGaussianContr
     """(T, du, dx) gains of the dual's solution at `eta`, in 50-digit arithmetic (mpmath)."""
     import mpmath as mp
 
-    M, _ = traj_opt.policy_quadratic(prev)
+    M, _ = policy_quadratic(prev)
     dx = dyn.f.shape[1]
     with mp.workdps(50):
         e = mp.mpf(eta)

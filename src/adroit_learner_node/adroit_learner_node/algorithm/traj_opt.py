@@ -63,17 +63,6 @@ from adroit_learner_node.algorithm.lqg import (LinearGaussianController, Margina
                                                backward, controller_marginals)
 
 
-def policy_quadratic(prev: LinearGaussianController) -> tuple[np.ndarray, np.ndarray]:
-    """M (T, dz, dz) and v (T, dz) of -log p_hat(u|x) = 1/2 z^T M z + z^T v + const."""
-    P, K, k = prev.precision, prev.K, prev.k
-    PK = P @ K
-    KtPK = np.swapaxes(K, 1, 2) @ PK
-    M = np.block([[KtPK, -np.swapaxes(PK, 1, 2)], [-PK, P]])
-    Pk = np.einsum("tij,tj->ti", P, k)
-    v = np.concatenate([np.einsum("tji,tj->ti", K, Pk), -Pk], axis=1)
-    return M, v
-
-
 def kl_per_step(marg: Marginals, new: LinearGaussianController, prev: LinearGaussianController) -> np.ndarray:
     """(T,) expected KL of the action conditionals, new vs prev, under the new marginals."""
     dx = new.dx
@@ -141,7 +130,7 @@ class DualProblem:
         o[:, dx:] = prev.k
         St = np.swapaxes(S, 1, 2)
         self.Cyy = St @ cost.Czz @ S
-        self.cy = np.einsum("tji,tj->ti", S, np.einsum("tij,tj->ti", cost.Czz, o) + cost.cz)
+        self.cy = np.einsum("tij,tj->ti", St, np.einsum("tij,tj->ti", cost.Czz, o) + cost.cz)
         self.policy_term = np.zeros_like(self.Cyy)
         self.policy_term[:, dx:, dx:] = prev.precision
         self.dyn_y = LinearDynamics(dyn.F @ S, dyn.f + np.einsum("tij,tj->ti", dyn.F, o), dyn.cov,

@@ -170,6 +170,59 @@ def test_practice_plays_a_strategy_as_the_demonstration_does_and_keeps_the_bette
     assert all(lo <= getattr(strategy, k) <= hi for k, (lo, hi) in practice.BOUNDS.items())
 
 
+def test_cma_search_finds_the_optimum_of_a_known_quadratic_within_the_bounds():
+    """CMA-ES in `STEP` units: on score = -|z - z*|^2 with z* an interior strategy it gets within
+    0.05 STEP of z* from `FRONT`; the coordinates round-trip for in-bounds strategies; a repaired
+    point stays within `BOUNDS`."""
+    import dataclasses
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT, STRATEGIES
+
+    for _, s in STRATEGIES:
+        np.testing.assert_allclose(dataclasses.astuple(practice.from_vector(practice.to_vector(s))),
+                                   dataclasses.astuple(s), rtol=1e-12, atol=1e-15)
+    target = dict(STRATEGIES)[-45.0]
+    z_star = practice.to_vector(target)
+    lines = []
+    best, score = practice.cma_search(lambda s: -float(np.sum((practice.to_vector(s) - z_star) ** 2)), FRONT,
+                                      generations=150, popsize=12, sigma=1.0, seed=3, report=lines.append)
+    assert np.max(np.abs(practice.to_vector(best) - z_star)) < 0.05 and score > -0.01
+    assert lines[0].startswith("start") and len(lines) == 151
+    far = practice.from_vector(np.full(len(practice.STEP), 100.0))
+    assert all(lo - 1e-12 <= getattr(far, k) <= hi + 1e-12 for k, (lo, hi) in practice.BOUNDS.items())
+
+
+def test_practice_writes_its_strategy_and_a_later_search_starts_from_it(tmp_path, capsys):
+    """``--out`` writes the best strategy as JSON, ``--start`` reads it back (a CMA search of one
+    generation keeps its start when no candidate beats it), and a bad file is refused by name."""
+    import dataclasses
+    import json
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT
+
+    first = tmp_path / "first.json"
+    first.write_text(json.dumps({"strategy": dataclasses.asdict(FRONT)}))
+    assert practice.load_strategy(first) == FRONT
+    out = tmp_path / "best.json"
+    assert practice.main(["--heading", "0", "--method", "cma", "--budget", "1", "--popsize", "2",
+                          "--start", str(first), "--out", str(out), "--seed", "1"]) == 0
+    record = json.loads(out.read_text())
+    best = practice.load_strategy(out)
+    assert record["heading_deg"] == 0 and record["score"] >= practice.rollout_score(practice.Rehearsal().play(FRONT, 0.0))
+    assert repr(best) in capsys.readouterr().out
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"strategy": {**dataclasses.asdict(FRONT), "lift": float("nan")}}))
+    with pytest.raises(SystemExit, match="bad.json: not a strategy file .*finite"):
+        practice.load_strategy(bad)
+    bad.write_text(json.dumps({"strategy": {"lift": 1.0}}))
+    with pytest.raises(SystemExit, match="expected the fields"):
+        practice.load_strategy(bad)
+    with pytest.raises(ValueError, match="method"):
+        practice.practise(0.0, budget=1, method="anneal")
+
+
 def test_the_teleop_controller_reproduces_the_demonstration_and_keeps_its_feedback(demo0):
     """K x_t + k_t is the teleop command at every demonstrated state (so at the demonstration it
     is the paper's initialisation), and it reacts to a state away from it."""

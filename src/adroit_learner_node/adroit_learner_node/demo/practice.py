@@ -1,7 +1,8 @@
 """Practice: search a scripted-operator `Strategy` for one tube heading.
 
     python -m adroit_learner_node.demo.practice --heading -45 [--budget 600] [--offsets -6 0 6]
-        [--noise 0.01 --seeds 1] [--turn 0.69] [--seed S]
+        [--noise 0.01 --seeds 1] [--turn 0.69] [--seed S] [--method cma --popsize 16 --sigma 1]
+        [--start best.json] [--out best.json]
 
 How the strategies of `operator.PRACTISED` were found. A (1+1) evolution
 strategy: from the best of the starting strategies (`FRONT`, `TURNED` and any
@@ -26,13 +27,23 @@ of them once the score exceeds 5.5. Like a person practising, it uses the sim
 to learn a strategy; the operator that plays it later sees only the heading.
 Contact makes the outcome sensitive to the last digits of the parameters, so a
 re-run finds a strategy of the same kind, not the same numbers.
+
+With ``--method cma`` the search is CMA-ES instead (`cma_search`): ``--budget``
+generations of ``--popsize`` candidates drawn around a mean with an adapted
+covariance, in units of `STEP`. Where no candidate lifts the tube the scores
+differ only a little (how far the tube was raised or turned), and the (1+1)
+search's steps seldom leave that plateau; the population ranks those small
+differences. ``--out`` writes the best strategy as JSON and ``--start`` begins a
+search from such a file, so a search can go on in stages.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -172,19 +183,30 @@ def turned_starts(strategies, turn: float) -> list[Strategy]:
 
 def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float = 0.0, seeds=(0,),
              replay: bool = False, seed: int | None = None, report=print,
-             turn: float | None = None) -> tuple[Strategy, float]:
+             turn: float | None = None, start: Strategy | None = None, method: str = "es",
+             popsize: int = 16, sigma: float = 1.0) -> tuple[Strategy, float]:
     """The best strategy found for `heading_deg` and its score (> 5: it succeeds in every rollout).
 
-    With `turn` (rad), the starts also include every known strategy turned by it (`turned_starts`).
+    From `start` if given, else from the best known strategy; with `turn` (rad), the starts
+    also include every known strategy turned by it (`turned_starts`). `method` "es" is the
+    (1+1) search of the module docstring (`budget` candidates); "cma" is `cma_search` for
+    `budget` generations of `popsize` candidates from step `sigma`.
     """
-    rng = np.random.default_rng(int(abs(heading_deg) * 10) + 1 if seed is None else seed)
+    if method not in ("es", "cma"):
+        raise ValueError(f"method: expected 'es' or 'cma', got {method!r}")
+    seed = int(abs(heading_deg) * 10) + 1 if seed is None else seed
+    rng = np.random.default_rng(seed)
     rehearsal = Rehearsal()
     starts = [FRONT, TURNED] + [s for _, s in STRATEGIES if s not in (FRONT, TURNED)]
     if turn is not None:
         starts += turned_starts(starts, turn)
+    if start is not None:
+        starts = [start]
     def score(strategy: Strategy) -> float:
         return rehearsal.score(strategy, heading_deg, offsets, noise, seeds, replay)
 
+    if method == "cma":
+        return cma_search(score, max(starts, key=score), budget, popsize, sigma, seed, report)
     best, best_score = max(((s, score(s)) for s in starts), key=lambda p: p[1])
     report(f"start: score {best_score:.2f}")
     for n in range(1, budget + 1):
@@ -196,6 +218,70 @@ def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float
             report(f"candidate {n}: score {value:.2f}")
         if best_score > 5.5 and n > budget // 2:
             break
+    return best, best_score
+
+
+def to_vector(strategy: Strategy) -> np.ndarray:
+    """The strategy's parameters in units of their `STEP` (the search's coordinates)."""
+    return np.array([getattr(strategy, k) / STEP[k] for k in STEP])
+
+
+def from_vector(z: np.ndarray) -> Strategy:
+    """The strategy at search coordinates `z`, repaired into `BOUNDS` as `mutate` repairs a candidate."""
+    values = {k: float(np.clip(v * STEP[k], *BOUNDS[k])) for k, v in zip(STEP, z)}
+    values["lift_s"] = min(values["lift_s"], 5.0 - values["lift_start_s"])
+    values["turn_s"] = max(BOUNDS["turn_s"][0], min(values["turn_s"], 5.0 - values["turn_start_s"]))
+    values["turn_start_s"] = min(values["turn_start_s"], 5.0 - values["turn_s"])
+    lo, hi = JOINT_LIMITS["WRJ1"]
+    values["turn"] = float(np.clip(values["turn"], lo - values["wrist_dev"], hi - values["wrist_dev"]))
+    return Strategy(**values)
+
+
+def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigma: float = 1.0,
+               seed: int = 0, report=print) -> tuple[Strategy, float]:
+    """Maximise `score(strategy)` by CMA-ES (Hansen's (mu/mu_w, lambda) form with rank-one and
+    rank-mu updates and step-size control) from `start`, in `STEP` units with initial step
+    `sigma`; candidates are repaired into `BOUNDS` (`from_vector`) and the repaired point is
+    what the update sees. Where no candidate lifts the tube the (1+1) search's small steps
+    rarely leave the plateau; a population ranks the small differences in lift and alignment
+    and adapts its spread. Returns the best strategy evaluated and its score."""
+    rng = np.random.default_rng(seed)
+    n = len(STEP)
+    mu = popsize // 2
+    w = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
+    w /= w.sum()
+    mueff = 1.0 / np.sum(w ** 2)
+    cc, cs = (4 + mueff / n) / (n + 4 + 2 * mueff / n), (mueff + 2) / (n + mueff + 5)
+    c1 = 2 / ((n + 1.3) ** 2 + mueff)
+    cmu = min(1 - c1, 2 * (mueff - 2 + 1 / mueff) / ((n + 2) ** 2 + mueff))
+    damps = 1 + 2 * max(0.0, math.sqrt((mueff - 1) / (n + 1)) - 1) + cs
+    chi_n = math.sqrt(n) * (1 - 1 / (4 * n) + 1 / (21 * n * n))
+    mean, C = to_vector(start), np.eye(n)
+    pc, ps = np.zeros(n), np.zeros(n)
+    best, best_score = start, score(start)
+    report(f"start: score {best_score:.2f}")
+    for g in range(1, generations + 1):
+        vals, vecs = np.linalg.eigh(C)
+        B, D = vecs, np.sqrt(np.maximum(vals, 1e-20))
+        ys = (rng.standard_normal((popsize, n)) * D) @ B.T
+        points = [to_vector(from_vector(mean + sigma * y)) for y in ys]
+        candidates = [from_vector(z) for z in points]
+        scores = np.array([score(c) for c in candidates])
+        order = np.argsort(-scores)
+        if scores[order[0]] > best_score:
+            best, best_score = candidates[order[0]], float(scores[order[0]])
+        y = (np.array(points)[order[:mu]] - mean) / sigma
+        step = w @ y
+        mean = mean + sigma * step
+        inv_sqrt = B @ np.diag(1 / D) @ B.T
+        ps = (1 - cs) * ps + math.sqrt(cs * (2 - cs) * mueff) * inv_sqrt @ step
+        hsig = np.linalg.norm(ps) / math.sqrt(1 - (1 - cs) ** (2 * g)) / chi_n < 1.4 + 2 / (n + 1)
+        pc = (1 - cc) * pc + hsig * math.sqrt(cc * (2 - cc) * mueff) * step
+        C = ((1 - c1 - cmu) * C + c1 * (np.outer(pc, pc) + (not hsig) * cc * (2 - cc) * C)
+             + cmu * (y.T * w) @ y)
+        sigma *= math.exp((cs / damps) * (np.linalg.norm(ps) / chi_n - 1))
+        report(f"generation {g}: best {scores[order[0]]:.2f}, mean {scores.mean():.2f}, "
+               f"sigma {sigma:.2f}, best so far {best_score:.2f}")
     return best, best_score
 
 
@@ -212,12 +298,40 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=None, help="seed of the search (default: from the heading)")
     parser.add_argument("--replay", action="store_true",
                         help="score the open-loop replay of the demonstration at the offsets and seeds")
+    parser.add_argument("--method", choices=("es", "cma"), default="es",
+                        help="es: (1+1) search, --budget candidates; cma: CMA-ES, --budget generations")
+    parser.add_argument("--popsize", type=int, default=16, help="cma: candidates per generation")
+    parser.add_argument("--sigma", type=float, default=1.0, help="cma: initial step, in units of each STEP")
+    parser.add_argument("--start", type=Path, default=None,
+                        help="start from the strategy in this JSON file (as --out writes it)")
+    parser.add_argument("--out", type=Path, default=None, help="write the best strategy and its score as JSON")
     args = parser.parse_args(argv)
+    start = None
+    if args.start is not None:
+        start = load_strategy(args.start)
     strategy, score = practise(args.heading, args.budget, tuple(args.offsets), args.noise, tuple(args.seeds),
-                               args.replay, args.seed, turn=args.turn)
+                               args.replay, args.seed, turn=args.turn, start=start, method=args.method,
+                               popsize=args.popsize, sigma=args.sigma)
     print(f"heading {args.heading:g} deg: score {score:.2f} ({'succeeds' if score > 5 else 'fails'})")
     print(repr(strategy))
+    if args.out is not None:
+        args.out.write_text(json.dumps({"heading_deg": args.heading, "score": score,
+                                        "strategy": dataclasses.asdict(strategy)}, indent=1) + "\n")
     return 0
+
+
+def load_strategy(path: Path) -> Strategy:
+    """The strategy in a JSON file written by ``--out``; a clear error for anything else."""
+    try:
+        values = json.loads(Path(path).read_text())["strategy"]
+        fields = {f.name for f in dataclasses.fields(Strategy)}
+        if not isinstance(values, dict) or set(values) != fields:
+            raise ValueError(f"expected the fields {sorted(fields)}")
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values.values()):
+            raise ValueError("every value must be a finite number")
+        return Strategy(**{k: float(v) for k, v in values.items()})
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise SystemExit(f"--start {path}: not a strategy file ({exc})") from exc
 
 
 if __name__ == "__main__":

@@ -223,6 +223,22 @@ def test_practice_writes_its_strategy_and_a_later_search_starts_from_it(tmp_path
         practice.practise(0.0, budget=1, method="anneal")
 
 
+def test_the_held_score_counts_alignment_only_for_a_tube_held_up():
+    """A tube swept square to x and left on the table scores as one not turned with ``held``;
+    a lifted one scores the same either way."""
+    import dataclasses
+
+    from adroit_learner_node.demo import practice
+
+    lifted = pickup.PickupOutcome(True, (0.09, 0.1), 0.095, 5.0, 0.0, 0.0, True, True, True)
+    dropped = dataclasses.replace(lifted, success=False, end_heights_m=(0.025, 0.026), lifted=False)
+    unturned = dataclasses.replace(dropped, align_deg=90.0)
+    assert practice.rollout_score((lifted, 0.1), held=True) == practice.rollout_score((lifted, 0.1))
+    assert practice.rollout_score((dropped, 0.09)) > practice.rollout_score((unturned, 0.09)) + 4
+    assert practice.rollout_score((dropped, 0.09), held=True) == pytest.approx(
+        practice.rollout_score((unturned, 0.09), held=True), abs=0.15)
+
+
 def test_the_teleop_controller_reproduces_the_demonstration_and_keeps_its_feedback(demo0):
     """K x_t + k_t is the teleop command at every demonstrated state (so at the demonstration it
     is the paper's initialisation), and it reacts to a state away from it."""

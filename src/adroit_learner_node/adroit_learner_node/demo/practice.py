@@ -78,13 +78,14 @@ class Rehearsal:
     replayed open-loop by the source itself (as the generalisation study evaluates it).
     """
 
-    def __init__(self):
+    def __init__(self, held: bool = False):
         from adroit_learner_node.inprocess import InProcessSampleSource
         from adroit_policy_node.teleop import TeleopMapping
         from adroit_sim_node.model import tendon_jacobian
 
         self.source = InProcessSampleSource(pickup_sim_params(0.0), HAND_OBJECT)
         self.mapping = TeleopMapping(tendon_jacobian())
+        self.held = held
 
     @staticmethod
     def request(heading_deg: float, init_seed: int, init_noise: float):
@@ -131,13 +132,14 @@ class Rehearsal:
               seeds=(0,), replay: bool = False) -> float:
         """The mean rollout score over `heading_deg + offsets` x `seeds` (module docstring)."""
         if not replay:
-            return float(np.mean([rollout_score(self.play(strategy, heading_deg + o, seed, noise))
+            return float(np.mean([rollout_score(self.play(strategy, heading_deg + o, seed, noise), self.held)
                                   for o in offsets for seed in seeds]))
         demo = self.demonstration(strategy, heading_deg)
         if demo is None:
             return rollout_score(None)
-        return float(np.mean([rollout_score(outcome_of(demo.x))] + [
-            rollout_score(self.replay(demo, heading_deg + o, seed, noise)) for o in offsets for seed in seeds]))
+        return float(np.mean([rollout_score(outcome_of(demo.x), self.held)] + [
+            rollout_score(self.replay(demo, heading_deg + o, seed, noise), self.held)
+            for o in offsets for seed in seeds]))
 
 
 def outcome_of(states: np.ndarray) -> tuple[pickup.PickupOutcome, float]:
@@ -146,14 +148,24 @@ def outcome_of(states: np.ndarray) -> tuple[pickup.PickupOutcome, float]:
     return pickup.evaluate(states, HAND_OBJECT), float(states[:, HAND_OBJECT.slice("obj_pos")][:, 2].max())
 
 
-def rollout_score(result: tuple[pickup.PickupOutcome, float] | None) -> float:
-    """Score of one rollout (module docstring); -10 for diverged physics."""
+def rollout_score(result: tuple[pickup.PickupOutcome, float] | None, held: bool = False) -> float:
+    """Score of one rollout (module docstring); -10 for diverged physics.
+
+    With `held`, the alignment counts only as far as the tube is held up: its error is
+    blended toward 90 deg as the lower end's final height falls from the rule's lift height
+    to resting, so a tube swept square to x and left on the table scores as one not turned.
+    """
     if result is None:
         return -10.0
     outcome, z_max = result
-    height = min(outcome.end_heights_m) + 0.5 * min(z_max - RESTING_HEIGHT_M, 0.1)
-    return (5.0 * outcome.success - min(outcome.align_deg, 90.0) / 20.0 + height / 0.06
-            - 0.5 * (not outcome.stationary))
+    low = min(outcome.end_heights_m)
+    align = min(outcome.align_deg, 90.0)
+    if held:
+        frac = float(np.clip((low - RESTING_HEIGHT_M) / (pickup.SuccessRule().lift_height_m - RESTING_HEIGHT_M),
+                             0.0, 1.0))
+        align = frac * align + (1.0 - frac) * 90.0
+    height = low + 0.5 * min(z_max - RESTING_HEIGHT_M, 0.1)
+    return 5.0 * outcome.success - align / 20.0 + height / 0.06 - 0.5 * (not outcome.stationary)
 
 
 def mutate(strategy: Strategy, rng: np.random.Generator, scale: float) -> Strategy:
@@ -184,19 +196,19 @@ def turned_starts(strategies, turn: float) -> list[Strategy]:
 def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float = 0.0, seeds=(0,),
              replay: bool = False, seed: int | None = None, report=print,
              turn: float | None = None, start: Strategy | None = None, method: str = "es",
-             popsize: int = 16, sigma: float = 1.0) -> tuple[Strategy, float]:
+             popsize: int = 16, sigma: float = 1.0, held: bool = False) -> tuple[Strategy, float]:
     """The best strategy found for `heading_deg` and its score (> 5: it succeeds in every rollout).
 
     From `start` if given, else from the best known strategy; with `turn` (rad), the starts
     also include every known strategy turned by it (`turned_starts`). `method` "es" is the
     (1+1) search of the module docstring (`budget` candidates); "cma" is `cma_search` for
-    `budget` generations of `popsize` candidates from step `sigma`.
+    `budget` generations of `popsize` candidates from step `sigma`. `held`: `rollout_score`'s.
     """
     if method not in ("es", "cma"):
         raise ValueError(f"method: expected 'es' or 'cma', got {method!r}")
     seed = int(abs(heading_deg) * 10) + 1 if seed is None else seed
     rng = np.random.default_rng(seed)
-    rehearsal = Rehearsal()
+    rehearsal = Rehearsal(held)
     starts = [FRONT, TURNED] + [s for _, s in STRATEGIES if s not in (FRONT, TURNED)]
     if turn is not None:
         starts += turned_starts(starts, turn)
@@ -304,6 +316,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sigma", type=float, default=1.0, help="cma: initial step, in units of each STEP")
     parser.add_argument("--start", type=Path, default=None,
                         help="start from the strategy in this JSON file (as --out writes it)")
+    parser.add_argument("--held", action="store_true",
+                        help="count the alignment only as far as the tube is held up (rollout_score)")
     parser.add_argument("--out", type=Path, default=None, help="write the best strategy and its score as JSON")
     args = parser.parse_args(argv)
     start = None
@@ -311,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         start = load_strategy(args.start)
     strategy, score = practise(args.heading, args.budget, tuple(args.offsets), args.noise, tuple(args.seeds),
                                args.replay, args.seed, turn=args.turn, start=start, method=args.method,
-                               popsize=args.popsize, sigma=args.sigma)
+                               popsize=args.popsize, sigma=args.sigma, held=args.held)
     print(f"heading {args.heading:g} deg: score {score:.2f} ({'succeeds' if score > 5 else 'fails'})")
     print(repr(strategy))
     if args.out is not None:

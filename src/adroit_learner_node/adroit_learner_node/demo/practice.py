@@ -168,18 +168,25 @@ def rollout_score(result: tuple[pickup.PickupOutcome, float] | None, held: bool 
     return 5.0 * outcome.success - align / 20.0 + height / 0.06 - 0.5 * (not outcome.stationary)
 
 
-def mutate(strategy: Strategy, rng: np.random.Generator, scale: float) -> Strategy:
-    values = {}
-    for name, value in dataclasses.asdict(strategy).items():
-        if rng.random() < 0.4:
-            value += scale * STEP[name] * rng.normal()
-        values[name] = float(np.clip(value, *BOUNDS[name]))
+def repaired(values: dict[str, float]) -> Strategy:
+    """The strategy of `values`, clipped into `BOUNDS`: the lift and the turn end by 5 s and the
+    wrist's target after the turn stays within WRJ1's limits."""
+    values = {name: float(np.clip(value, *BOUNDS[name])) for name, value in values.items()}
     values["lift_s"] = min(values["lift_s"], 5.0 - values["lift_start_s"])
     values["turn_s"] = max(BOUNDS["turn_s"][0], min(values["turn_s"], 5.0 - values["turn_start_s"]))
     values["turn_start_s"] = min(values["turn_start_s"], 5.0 - values["turn_s"])
     lo, hi = JOINT_LIMITS["WRJ1"]
     values["turn"] = float(np.clip(values["turn"], lo - values["wrist_dev"], hi - values["wrist_dev"]))
     return Strategy(**values)
+
+
+def mutate(strategy: Strategy, rng: np.random.Generator, scale: float) -> Strategy:
+    values = {}
+    for name, value in dataclasses.asdict(strategy).items():
+        if rng.random() < 0.4:
+            value += scale * STEP[name] * rng.normal()
+        values[name] = value
+    return repaired(values)
 
 
 def turned_starts(strategies, turn: float) -> list[Strategy]:
@@ -239,14 +246,8 @@ def to_vector(strategy: Strategy) -> np.ndarray:
 
 
 def from_vector(z: np.ndarray) -> Strategy:
-    """The strategy at search coordinates `z`, repaired into `BOUNDS` as `mutate` repairs a candidate."""
-    values = {k: float(np.clip(v * STEP[k], *BOUNDS[k])) for k, v in zip(STEP, z)}
-    values["lift_s"] = min(values["lift_s"], 5.0 - values["lift_start_s"])
-    values["turn_s"] = max(BOUNDS["turn_s"][0], min(values["turn_s"], 5.0 - values["turn_start_s"]))
-    values["turn_start_s"] = min(values["turn_start_s"], 5.0 - values["turn_s"])
-    lo, hi = JOINT_LIMITS["WRJ1"]
-    values["turn"] = float(np.clip(values["turn"], lo - values["wrist_dev"], hi - values["wrist_dev"]))
-    return Strategy(**values)
+    """The strategy at search coordinates `z`, `repaired` as `mutate` repairs a candidate."""
+    return repaired({k: float(v * STEP[k]) for k, v in zip(STEP, z)})
 
 
 def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigma: float = 1.0,

@@ -61,7 +61,7 @@ def test_scripted_operator_lifts_the_tube_at_its_own_angle(demo0):
 def test_every_strategy_lifts_the_tube_at_the_heading_it_was_practised_at():
     """The operator's table is honest: each entry succeeds where it says it was found, and
     a heading gets the strategy practised nearest to it."""
-    from adroit_learner_node.demo.operator import STRATEGIES, ScriptedOperator, strategy_for
+    from adroit_learner_node.demo.operator import STRATEGIES, ScriptedOperator, heading_distance_deg, strategy_for
 
     assert len(STRATEGIES) >= 8 and min(h for h, _ in STRATEGIES) <= -60
     for heading, strategy in STRATEGIES:
@@ -72,7 +72,14 @@ def test_every_strategy_lifts_the_tube_at_the_heading_it_was_practised_at():
     by_heading = dict(STRATEGIES)
     assert strategy_for(math.radians(-50.0)) is by_heading[-45.0]
     assert strategy_for(math.radians(6.0)) is by_heading[9.0]
-    assert strategy_for(math.radians(80.0)) is by_heading[max(by_heading)]
+    # A tube has no front: near +-90 deg the nearest strategy may lie across the end of the range.
+    for heading in (80.0, 89.0, -89.0):
+        nearest = min(by_heading, key=lambda h: (heading_distance_deg(h, heading), h))
+        assert strategy_for(math.radians(heading)) is by_heading[nearest]
+    assert strategy_for(math.radians(89.0)) is by_heading[min(by_heading)]
+    assert pickup.evaluate(demonstrate(math.radians(90.0)).x, LAY).success  # the -81 deg strategy, at -90 deg
+    assert heading_distance_deg(89.0, -89.0) == pytest.approx(2.0) and heading_distance_deg(-81.0, 9.0) == 90.0
+    assert heading_distance_deg(45.0, 225.0) == 0.0 and heading_distance_deg(10.0, -20.0) == 30.0
 
 
 def test_replayed_demonstration_reproduces_it(demo0):

@@ -30,7 +30,8 @@ Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
 at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
 -27, -9, 9, 27 and 45 deg (those at -81, -63 and -45 grasp with the wrist turned clockwise
 and turn the tube back while lifting; the one at 45 also cups the little finger's
-metacarpal); a heading gets the strategy practised nearest to it. All but those at -9 and 9
+metacarpal); a heading gets the strategy practised nearest to it, a tube having no front
+(89 deg is nearer -81 than 45). All but those at -9 and 9
 were last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth round).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
@@ -177,11 +178,19 @@ STRATEGIES: tuple[tuple[float, Strategy], ...] = tuple(sorted(((0.0, FRONT), (15
 """(heading in deg a strategy was practised at, strategy), by heading."""
 
 
+def heading_distance_deg(a_deg: float, b_deg: float) -> float:
+    """Angle between two tube headings, deg, in [0, 90]: a tube has no front, so headings
+    180 deg apart are the same tube (89 deg and -89 deg are 2 deg apart)."""
+    d = (a_deg - b_deg) % 180.0
+    return min(d, 180.0 - d)
+
+
 def strategy_for(object_yaw_rad: float) -> Strategy:
     """The strategy a person would choose on seeing the tube at this heading: the one they
-    practised at the nearest heading (ties: the lower heading)."""
+    practised at the nearest heading, the tube having no front (`heading_distance_deg`;
+    ties: the lower heading)."""
     deg = math.degrees(object_yaw_rad)
-    return min(STRATEGIES, key=lambda entry: (abs(entry[0] - deg), entry[0]))[1]
+    return min(STRATEGIES, key=lambda entry: (heading_distance_deg(entry[0], deg), entry[0]))[1]
 
 
 def _ramp(t: float, start: float, duration: float) -> float:

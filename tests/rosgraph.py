@@ -97,6 +97,8 @@ class NodeProcess(LaunchedNode):
 class TestNode:
     """An rclpy node in the test process, on its own context and spinning thread."""
 
+    __test__ = False  # a helper, not a test class for pytest to collect
+
     def __init__(self, domain_id: int, name: str = "test_client", namespace: str = "/adroit"):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor

@@ -224,9 +224,9 @@ def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float
     def score(strategy: Strategy) -> float:
         return rehearsal.score(strategy, heading_deg, offsets, noise, seeds, replay)
 
-    if method == "cma":
-        return cma_search(score, max(starts, key=score), budget, popsize, sigma, seed, report)
     best, best_score = max(((s, score(s)) for s in starts), key=lambda p: p[1])
+    if method == "cma":
+        return cma_search(score, best, budget, popsize, sigma, seed, report, start_score=best_score)
     report(f"start: score {best_score:.2f}")
     for n in range(1, budget + 1):
         scale = (0.5 if best_score > 5.0 else 1.0) * (2.0 if rng.random() < 0.15 else 1.0)
@@ -251,13 +251,14 @@ def from_vector(z: np.ndarray) -> Strategy:
 
 
 def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigma: float = 1.0,
-               seed: int = 0, report=print) -> tuple[Strategy, float]:
+               seed: int = 0, report=print, start_score: float | None = None) -> tuple[Strategy, float]:
     """Maximise `score(strategy)` by CMA-ES (Hansen's (mu/mu_w, lambda) form with rank-one and
     rank-mu updates and step-size control) from `start`, in `STEP` units with initial step
     `sigma`; candidates are repaired into `BOUNDS` (`from_vector`) and the repaired point is
     what the update sees. Where no candidate lifts the tube the (1+1) search's small steps
     rarely leave the plateau; a population ranks the small differences in lift and alignment
-    and adapts its spread. Returns the best strategy evaluated and its score."""
+    and adapts its spread. `start_score`: the start's score if already known (else it is scored).
+    Returns the best strategy evaluated and its score."""
     rng = np.random.default_rng(seed)
     n = len(STEP)
     mu = popsize // 2
@@ -271,7 +272,7 @@ def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigm
     chi_n = math.sqrt(n) * (1 - 1 / (4 * n) + 1 / (21 * n * n))
     mean, C = to_vector(start), np.eye(n)
     pc, ps = np.zeros(n), np.zeros(n)
-    best, best_score = start, score(start)
+    best, best_score = start, score(start) if start_score is None else start_score
     report(f"start: score {best_score:.2f}")
     for g in range(1, generations + 1):
         vals, vecs = np.linalg.eigh(C)

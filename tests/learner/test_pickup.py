@@ -301,6 +301,49 @@ def test_a_turn_moves_the_wrist_after_the_grasp_and_practice_keeps_it_within_the
             assert m.turn_start_s + m.turn_s <= 5.0 + 1e-12 and m.turn_s >= practice.BOUNDS["turn_s"][0]
 
 
+def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default(tmp_path):
+    """`Strategy.regrasp_*`/`close_*`: the fingers go from the first curl to the reopened angles
+    and then to the closed ones, the thumb to its second targets, `turn2` adds to WRJ1, and
+    nothing else moves; by default there is none, so every strategy found before it plays as
+    before (their gloves were checked bit for bit against the operator without it); a
+    strategy file without those fields (as written before them) loads with none; practice
+    keeps the second closing after the reopening."""
+    import dataclasses
+    import json
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import DEMO_DURATION_S, FRONT, STRATEGIES, ScriptedOperator
+    from adroit_msgs_py.layout import JOINT_NAMES
+
+    for _, s in STRATEGIES:
+        assert s.regrasp_start_s == s.close_start_s == DEMO_DURATION_S and s.turn2 == 0.0
+    regrasp = dataclasses.replace(FRONT, regrasp_start_s=3.0, regrasp_s=0.5, open_mcp=0.2, open_pip=0.4,
+                                  thumb2_opp=0.3, thumb2_flex=0.6, close_start_s=4.0, close_s=0.5,
+                                  close_mcp=1.5, close_pip=1.1, turn2=-0.2, turn2_start_s=4.0, turn2_s=1.0)
+    a, b = ScriptedOperator(0.0, strategy=FRONT), ScriptedOperator(0.0, strategy=regrasp)
+    j = {name: JOINT_NAMES.index(name) for name in ("FFJ2", "LFJ1", "THJ4", "THJ3", "WRJ1")}
+    assert np.array_equal(a.glove(2.9), b.glove(2.9))
+    expected = {3.25: {"FFJ2": (1.2 + 0.2) / 2, "LFJ1": (1.2 + 0.4) / 2, "THJ4": 0.65, "THJ3": 0.9},
+                3.75: {"FFJ2": 0.2, "LFJ1": 0.4, "THJ4": 0.3, "THJ3": 0.6, "WRJ1": 0.0},
+                4.25: {"FFJ2": (0.2 + 1.5) / 2, "LFJ1": (0.4 + 1.1) / 2, "WRJ1": -0.05},
+                5.5: {"FFJ2": 1.5, "LFJ1": 1.1, "THJ4": 0.3, "THJ3": 0.6, "WRJ1": -0.2}}
+    moved = [j[n] for n in ("FFJ2", "LFJ1", "THJ4", "THJ3", "WRJ1")]
+    for t, angles in expected.items():
+        for name, value in angles.items():
+            assert b.glove(t)[j[name]] == pytest.approx(value), (t, name)
+        still = [k for k in range(24) if k not in moved
+                 and not (JOINT_NAMES[k][:2] in ("FF", "MF", "RF", "LF") and JOINT_NAMES[k][2:] in ("J2", "J1", "J0"))]
+        assert np.array_equal(a.glove(t)[still], b.glove(t)[still])
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps({"strategy": {k: v for k, v in dataclasses.asdict(FRONT).items()
+                                            if k in practice.REQUIRED_FIELDS}}))
+    assert practice.load_strategy(old) == FRONT
+    early = practice.repaired({**dataclasses.asdict(regrasp), "close_start_s": 2.0})
+    assert early.close_start_s == pytest.approx(3.5)
+    late = practice.repaired({**dataclasses.asdict(regrasp), "regrasp_start_s": 5.9})
+    assert late.close_start_s == DEMO_DURATION_S
+
+
 @pytest.mark.parametrize("heading", [-45.0, -27.0, 27.0])
 def test_the_strategies_searched_over_their_cell_succeed_across_it(heading):
     """The fifth practice round's claim (docs/pickup.md): played under the teleop at five headings

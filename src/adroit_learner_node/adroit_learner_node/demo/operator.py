@@ -23,7 +23,12 @@ The strategy, in phases (times in s, see `Strategy`):
 5. turn (some strategies): while lifting, the wrist's deviation (WRJ1) turns the
    palm, and the tube it holds, toward x. The knuckle line can only face -32 deg
    to +3.5 deg (WRJ1's range), so a tube turned further is grasped at an angle
-   and turned after the grasp: the reorientation of the paper's figure 10.
+   and turned after the grasp: the reorientation of the paper's figure 10;
+6. regrasp (some strategies): the first curl only moves the tube (the paper's
+   "auxiliary finger motions to reposition the rod"); the fingers reopen and the
+   thumb moves to new targets while the wrist turns back (`turn`), then the
+   fingers close again and the wrist turns the tube toward x while lifting
+   (`turn2`): the wrist's range is used twice, a ratchet.
 
 Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
 (found at 0 deg), `TURNED` (later curling, the wrist turned to its limit; found
@@ -83,6 +88,15 @@ class Strategy:
         turn_start_s, turn_s: when the turn starts and how long it takes.
         lf_cup: LFJ4 target (the little finger's metacarpal cups the palm's ulnar side),
             reached with the thumb's targets; 0 = flat, as the strategies before it.
+        regrasp_start_s, regrasp_s: the regrasp (some strategies): from `regrasp_start_s`, over
+            `regrasp_s`, the fingers reopen to J2 `open_mcp`, J1 `open_pip` and the thumb moves
+            to THJ4 `thumb2_opp`, THJ3 `thumb2_flex`; `DEMO_DURATION_S` (the default) = none,
+            as the strategies before it.
+        close_start_s, close_s, close_mcp, close_pip: then the fingers close again to J2
+            `close_mcp`, J1 `close_pip`: a first curl that sweeps the tube into place and a
+            second that grasps it (the paper's "auxiliary finger motions to reposition the
+            rod"); `DEMO_DURATION_S` = none.
+        turn2, turn2_start_s, turn2_s: a second change of WRJ1, rad, as `turn`; 0 = none.
     """
 
     wrist_dev: float = 0.0
@@ -104,6 +118,19 @@ class Strategy:
     turn_start_s: float = 3.5
     turn_s: float = 1.0
     lf_cup: float = 0.0
+    regrasp_start_s: float = DEMO_DURATION_S
+    regrasp_s: float = 0.5
+    open_mcp: float = 0.3
+    open_pip: float = 0.3
+    thumb2_opp: float = 0.9
+    thumb2_flex: float = 1.2
+    close_start_s: float = DEMO_DURATION_S
+    close_s: float = 0.6
+    close_mcp: float = 1.4
+    close_pip: float = 1.4
+    turn2: float = 0.0
+    turn2_start_s: float = 4.5
+    turn2_s: float = 0.5
 
 
 FRONT = Strategy()
@@ -237,13 +264,21 @@ class ScriptedOperator:
         lift = _ramp(t_s, s.lift_start_s, s.lift_s)
         early = _ramp(t_s, 0.0, 1.0)
         turn = _ramp(t_s, s.turn_start_s, s.turn_s)
-        angles = {"WRJ1": s.wrist_dev * early + s.turn * turn,
+        reopen = _ramp(t_s, s.regrasp_start_s, s.regrasp_s)
+        close = _ramp(t_s, s.close_start_s, s.close_s)
+        turn2 = _ramp(t_s, s.turn2_start_s, s.turn2_s)
+
+        def fingers(first: float, reopened: float, closed: float) -> float:
+            return (first * (1 - reopen) + reopened * reopen) * (1 - close) + closed * close
+
+        angles = {"WRJ1": s.wrist_dev * early + s.turn * turn + s.turn2 * turn2,
                   "WRJ0": s.wrist_flex * curl * (1 - lift) + s.lift * lift,
-                  "THJ4": s.thumb_opp * thumb, "THJ3": s.thumb_flex * thumb,
+                  "THJ4": s.thumb_opp * thumb * (1 - reopen) + s.thumb2_opp * reopen,
+                  "THJ3": s.thumb_flex * thumb * (1 - reopen) + s.thumb2_flex * reopen,
                   "THJ1": s.thumb_j1 * thumb, "THJ0": s.thumb_j0 * thumb, "LFJ4": s.lf_cup * thumb}
         for f in FINGERS:
-            angles[f"{f}J2"] = s.curl_mcp * curl
-            angles[f"{f}J1"] = s.curl_pip * curl
+            angles[f"{f}J2"] = fingers(s.curl_mcp * curl, s.open_mcp, s.close_mcp)
+            angles[f"{f}J1"] = fingers(s.curl_pip * curl, s.open_pip, s.close_pip)
             angles[f"{f}J3"] = s.spread * SPREAD_SIGN[f] * early
         return hand_pose(**angles)
 

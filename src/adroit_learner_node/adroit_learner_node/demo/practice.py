@@ -35,6 +35,10 @@ differ only a little (how far the tube was raised or turned), and the (1+1)
 search's steps seldom leave that plateau; the population ranks those small
 differences. ``--out`` writes the best strategy as JSON and ``--start`` begins a
 search from such a file, so a search can go on in stages.
+
+Every `Strategy` parameter is searched, the regrasp's too (`Strategy.regrasp_start_s`
+and after it): from a strategy without one (its start at the demo's end), a step that
+moves the start earlier adds one.
 """
 
 from __future__ import annotations
@@ -49,13 +53,15 @@ import numpy as np
 
 from adroit_msgs_py.layout import HAND_OBJECT, JOINT_LIMITS
 from adroit_learner_node import pickup
-from adroit_learner_node.demo.operator import (FRONT, STRATEGIES, TURNED, DemoTrajectory, ScriptedOperator,
-                                               Strategy, pickup_sim_params, play_demonstration)
+from adroit_learner_node.demo.operator import (DEMO_DURATION_S, FRONT, STRATEGIES, TURNED, DemoTrajectory,
+                                               ScriptedOperator, Strategy, pickup_sim_params, play_demonstration)
 
 STEP = dict(wrist_dev=0.15, thumb_opp=0.2, thumb_flex=0.2, thumb_j1=0.15, thumb_j0=0.15, thumb_s=0.4,
             curl_mcp=0.2, curl_pip=0.2, curl_start_s=0.4, curl_s=0.3, wrist_flex=0.15, spread=0.1, lift=0.15,
             lift_start_s=0.3, lift_s=0.3, turn=0.15, turn_start_s=0.3, turn_s=0.3,
-            lf_cup=0.2)
+            lf_cup=0.2, regrasp_start_s=0.3, regrasp_s=0.2, open_mcp=0.2, open_pip=0.2, thumb2_opp=0.2,
+            thumb2_flex=0.2, close_start_s=0.3, close_s=0.2, close_mcp=0.2, close_pip=0.2, turn2=0.15,
+            turn2_start_s=0.3, turn2_s=0.2)
 """Mutation scale of each `Strategy` parameter (rad or s)."""
 BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], thumb_flex=JOINT_LIMITS["THJ3"],
               thumb_j1=JOINT_LIMITS["THJ1"], thumb_j0=JOINT_LIMITS["THJ0"], thumb_s=(0.3, 3.0),
@@ -63,9 +69,14 @@ BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], th
               curl_s=(0.2, 2.5), wrist_flex=JOINT_LIMITS["WRJ0"], spread=(-0.3, 0.3), lift=JOINT_LIMITS["WRJ0"],
               lift_start_s=(2.5, 4.0), lift_s=(0.5, 2.0),
               turn=(JOINT_LIMITS["WRJ1"][0] - JOINT_LIMITS["WRJ1"][1], JOINT_LIMITS["WRJ1"][1] - JOINT_LIMITS["WRJ1"][0]),
-              turn_start_s=(2.0, 4.5), turn_s=(0.3, 2.0), lf_cup=JOINT_LIMITS["LFJ4"])
+              turn_start_s=(2.0, 4.5), turn_s=(0.3, 2.0), lf_cup=JOINT_LIMITS["LFJ4"],
+              regrasp_start_s=(1.0, DEMO_DURATION_S), regrasp_s=(0.2, 1.5), open_mcp=JOINT_LIMITS["FFJ2"],
+              open_pip=JOINT_LIMITS["FFJ1"], thumb2_opp=JOINT_LIMITS["THJ4"], thumb2_flex=JOINT_LIMITS["THJ3"],
+              close_start_s=(1.2, DEMO_DURATION_S), close_s=(0.2, 1.5), close_mcp=JOINT_LIMITS["FFJ2"],
+              close_pip=JOINT_LIMITS["FFJ1"], turn2=(-0.7, 0.7), turn2_start_s=(2.0, 5.0), turn2_s=(0.2, 1.5))
 """Range of each parameter: joint limits for angles; the lift and the turn end by 5 s (the demo
-lasts 6 s), and the wrist's target after the turn stays within WRJ1's limits."""
+lasts 6 s), and the wrist's target after the turn stays within WRJ1's limits; the second closing
+starts once the fingers have reopened, and a regrasp or closing starting at the demo's end is none."""
 RESTING_HEIGHT_M = 0.025
 """Height of the tube's centre lying on the table (its radius)."""
 
@@ -177,6 +188,8 @@ def repaired(values: dict[str, float]) -> Strategy:
     values["turn_start_s"] = min(values["turn_start_s"], 5.0 - values["turn_s"])
     lo, hi = JOINT_LIMITS["WRJ1"]
     values["turn"] = float(np.clip(values["turn"], lo - values["wrist_dev"], hi - values["wrist_dev"]))
+    values["close_start_s"] = min(max(values["close_start_s"], values["regrasp_start_s"] + values["regrasp_s"]),
+                                  DEMO_DURATION_S)
     return Strategy(**values)
 
 
@@ -336,13 +349,20 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+REQUIRED_FIELDS = frozenset(f.name for f in dataclasses.fields(Strategy)
+                            if not f.name.startswith(("regrasp", "open_", "thumb2", "close_", "turn2")))
+"""The fields a strategy file must have; those of the regrasp (and second turn) may be missing, as
+in files written before it: then the strategy has none."""
+
+
 def load_strategy(path: Path) -> Strategy:
     """The strategy in a JSON file written by ``--out``; a clear error for anything else."""
     try:
         values = json.loads(Path(path).read_text())["strategy"]
         fields = {f.name for f in dataclasses.fields(Strategy)}
-        if not isinstance(values, dict) or set(values) != fields:
-            raise ValueError(f"expected the fields {sorted(fields)}")
+        if not isinstance(values, dict) or not REQUIRED_FIELDS <= set(values) <= fields:
+            raise ValueError(f"expected the fields {sorted(REQUIRED_FIELDS)}, and optionally "
+                             f"{sorted(fields - REQUIRED_FIELDS)}")
         if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values.values()):
             raise ValueError("every value must be a finite number")
         return Strategy(**{k: float(v) for k, v in values.items()})

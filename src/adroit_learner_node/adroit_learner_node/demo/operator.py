@@ -33,11 +33,12 @@ The strategy, in phases (times in s, see `Strategy`):
 Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
 (found at 0 deg), `TURNED` (later curling, the wrist turned to its limit; found
 at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
--27, -9, 9, 27 and 45 deg (those at -81, -63 and -45 grasp with the wrist turned clockwise
+-27, -9, 9, 27, 45 and 63 deg (those at -81, -63 and -45 grasp with the wrist turned clockwise
 and turn the tube back while lifting; the one at 45 also cups the little finger's
-metacarpal); a heading gets the strategy practised nearest to it, a tube having no front
-(89 deg is nearer -81 than 45). All but those at -9 and 9
-were last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth round).
+metacarpal; the one at 63 regrasps, phase 6); a heading gets the strategy practised nearest
+to it, a tube having no front (89 deg is nearer -81 than 63). All but those at -9 and 9
+were last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth and
+seventh rounds).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 
@@ -194,13 +195,26 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         wrist_flex=0.0071431945165183475, spread=0.245949884961908, lift=0.060540871149817765,
         lift_start_s=3.7041066803893963, lift_s=0.6976253154760154, turn=-0.40879206354242764,
         turn_start_s=2.0, turn_s=0.6729418474453612, lf_cup=0.318781455341796)),
+    (63.0, Strategy(
+        wrist_dev=-0.524, thumb_opp=-0.6053706434725172, thumb_flex=0.6742405706716279,
+        thumb_j1=0.223317987050873, thumb_j0=-0.6366341615223182, thumb_s=0.4308413259352251,
+        curl_mcp=0.8837181366514326, curl_pip=0.5424104895147516, curl_start_s=0.08737478886135867,
+        curl_s=1.4261329477383309, wrist_flex=0.611, spread=-0.294063579150813, lift=-0.5536996795368413,
+        lift_start_s=3.975863227284518, lift_s=0.713744492106404, turn=0.2768773835376349,
+        turn_start_s=3.1443100619237976, turn_s=1.1024742091494013, lf_cup=0.0272191274809956,
+        regrasp_start_s=3.086358559633712, regrasp_s=0.2, open_mcp=0.5410712253656759,
+        open_pip=0.33636911084924737, thumb2_opp=1.047, thumb2_flex=0.3942598849719148,
+        close_start_s=4.440551978133436, close_s=0.5286842038179009, close_mcp=1.0949689448798194,
+        close_pip=0.6574865898339806, turn2=-0.3808888809775326, turn2_start_s=4.358745199407875,
+        turn2_s=0.6649514176433584)),
 )
 """Strategies practised at other headings (deg), found by `adroit_learner_node.demo.practice`
 (a (1+1) evolution search over the `Strategy` parameters against the MuJoCo driver): first
 at the exact heading, then for robustness at nearby headings, then scoring the open-loop
 replay of the demonstration with initial-state noise, and last under the teleop at five
-headings over the cell with initial-state noise (docs/pickup.md). The values are kept
-to full precision: contact makes the outcome sensitive to the last digits."""
+headings over the cell with initial-state noise (docs/pickup.md); the one at 63 deg by CMA-ES
+first (``--method cma --held``). The values are kept to full precision: contact makes the
+outcome sensitive to the last digits."""
 STRATEGIES: tuple[tuple[float, Strategy], ...] = tuple(sorted(((0.0, FRONT), (15.0, TURNED)) + PRACTISED))
 """(heading in deg a strategy was practised at, strategy), by heading."""
 

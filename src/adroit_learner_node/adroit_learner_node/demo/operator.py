@@ -51,7 +51,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
+from itertools import dropwhile
 
 import numpy as np
 
@@ -133,6 +134,11 @@ class Strategy:
     turn2_start_s: float = 4.5
     turn2_s: float = 0.5
 
+
+REGRASP_FIELDS: tuple[str, ...] = tuple(dropwhile(lambda name: name != "regrasp_start_s",
+                                                  (f.name for f in fields(Strategy))))
+"""The `Strategy` fields of the regrasp and the second turn, declared last: their defaults mean
+none, so a strategy written before them is the same strategy without them."""
 
 FRONT = Strategy()
 """Tube roughly square to the knuckles: thumb first, then a full curl (found at 0 deg)."""

@@ -53,8 +53,9 @@ import numpy as np
 
 from adroit_msgs_py.layout import HAND_OBJECT, JOINT_LIMITS
 from adroit_learner_node import pickup
-from adroit_learner_node.demo.operator import (DEMO_DURATION_S, FRONT, STRATEGIES, TURNED, DemoTrajectory,
-                                               ScriptedOperator, Strategy, pickup_sim_params, play_demonstration)
+from adroit_learner_node.demo.operator import (DEMO_DURATION_S, FRONT, REGRASP_FIELDS, STRATEGIES, TURNED,
+                                               DemoTrajectory, ScriptedOperator, Strategy, pickup_sim_params,
+                                               play_demonstration)
 
 STEP = dict(wrist_dev=0.15, thumb_opp=0.2, thumb_flex=0.2, thumb_j1=0.15, thumb_j0=0.15, thumb_s=0.4,
             curl_mcp=0.2, curl_pip=0.2, curl_start_s=0.4, curl_s=0.3, wrist_flex=0.15, spread=0.1, lift=0.15,
@@ -349,10 +350,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-REQUIRED_FIELDS = frozenset(f.name for f in dataclasses.fields(Strategy)
-                            if not f.name.startswith(("regrasp", "open_", "thumb2", "close_", "turn2")))
-"""The fields a strategy file must have; those of the regrasp (and second turn) may be missing, as
-in files written before it: then the strategy has none."""
+REQUIRED_FIELDS = frozenset(f.name for f in dataclasses.fields(Strategy)) - set(REGRASP_FIELDS)
+"""The fields a strategy file must have; those of the regrasp (`operator.REGRASP_FIELDS`) may be
+missing, as in files written before it: then the strategy has none."""
 
 
 def load_strategy(path: Path) -> Strategy:

@@ -10,7 +10,8 @@ import torch
 
 from adroit_msgs_py.layout import HAND_OBJECT, N_CYLINDERS, N_TOUCH
 from adroit_msgs_py.payloads import LinearGaussianPolicy, Sample
-from adroit_msgs_py.policy_payloads import SELECTOR_FULL_STATE, SELECTOR_PROPRIO, SELECTOR_PROPRIO_TOUCH
+from adroit_msgs_py.policy_payloads import (SELECTOR_FULL_STATE, SELECTOR_PROPRIO, SELECTOR_PROPRIO_TOUCH, timed,
+                                           untimed, with_time)
 from adroit_learner_node.generalize import distill as ds
 from adroit_policy_node.episode import OBS_TACTILE
 from adroit_policy_node.nn_policy import NeuralNetworkController
@@ -51,7 +52,9 @@ def with_tube_moved(s: Sample, rng: np.random.Generator) -> Sample:
 
 
 @pytest.mark.parametrize("selector, dim", [(SELECTOR_PROPRIO_TOUCH, 24 + 24 + 40 + N_TOUCH),
-                                           (SELECTOR_PROPRIO, 24 + 24 + 40)])
+                                           (SELECTOR_PROPRIO, 24 + 24 + 40),
+                                           (with_time(SELECTOR_PROPRIO_TOUCH), 24 + 24 + 40 + N_TOUCH + 1),
+                                           (with_time(SELECTOR_PROPRIO), 24 + 24 + 40 + 1)])
 def test_blind_network_input_never_carries_the_tube_pose(selector, dim):
     rng = np.random.default_rng(0)
     samples = [sample(i) for i in range(3)]
@@ -62,8 +65,11 @@ def test_blind_network_input_never_carries_the_tube_pose(selector, dim):
     assert a.inputs.shape == (3 * T, dim)
     np.testing.assert_array_equal(a.inputs, b.inputs)  # the network's input tensor ignores the tube
     assert not np.allclose(a.targets, b.targets)  # while the local policies did see it
-    if selector == SELECTOR_PROPRIO_TOUCH:
-        np.testing.assert_array_equal(a.inputs[:T, -N_TOUCH:], samples[0].observations[OBS_TACTILE][:T])
+    touch = slice(-N_TOUCH - 1, -1) if timed(selector) else slice(-N_TOUCH, None)
+    if untimed(selector) == SELECTOR_PROPRIO_TOUCH:
+        np.testing.assert_array_equal(a.inputs[:T, touch], samples[0].observations[OBS_TACTILE][:T])
+    if timed(selector):  # the last input is the control step of each row's sample
+        np.testing.assert_array_equal(a.inputs[:, -1], np.tile(np.arange(T), 3))
 
 
 def test_deployed_blind_network_ignores_the_tube_pose():

@@ -122,6 +122,16 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     first, second = (load_policy(out / "networks" / f"nn_full_seed{j}.npz") for j in (0, 1))
     assert not np.array_equal(first.weights[0], second.weights[0])  # the seeds differ
     assert "`--nn-seeds`" in report
+    # By default the networks also take the control step: one input more than their base selector's,
+    # and the deployed blind network's action changes with t alone.
+    from adroit_policy_node.nn_policy import NeuralNetworkController, feature_dim
+
+    blind = load_policy(out / "policies" / "nn_blind_touch.npz")
+    assert blind.selector == "proprio_touch+time" and blind.input_dim == feature_dim("proprio_touch", LAY) + 1
+    assert "inputs proprio_touch+time" in report and "`--nn-time`" in report
+    controller, x = NeuralNetworkController(blind, LAY), data["states"][0][5]
+    obs = {"tactile": data["tactile"][0][5]}
+    assert not np.array_equal(controller.mean(5, x, obs), controller.mean(25, x, obs))
 
     with pytest.raises(FileExistsError):
         Study(settings).prepare()
@@ -168,8 +178,8 @@ def test_reduced_study_with_ensembles_deploys_the_mean_of_every_training(tmp_pat
     from adroit_learner_node.generalize.distill import ensemble
     from adroit_policy_node.policy_files import load_policy
 
-    settings = reduced(tmp_path, nn_ensemble=2, trials=1, networks=tuple(replace(n, hidden_layers=1, width=8)
-                                                                          for n in NETWORKS))
+    settings = reduced(tmp_path, nn_ensemble=2, trials=1, nn_time=False,
+                       networks=tuple(replace(n, hidden_layers=1, width=8) for n in NETWORKS))
     summary = Study(settings).run()
     out = settings.out
     for name in ("nn_full", "nn_blind_touch", "nn_small", "nn_proprio"):
@@ -179,6 +189,7 @@ def test_reduced_study_with_ensembles_deploys_the_mean_of_every_training(tmp_pat
         assert all(np.array_equal(a, b) for a, b in zip(deployed.weights, ensemble(members).weights))
         record = json.loads((out / "networks" / f"{name}.json").read_text())
         assert record["ensemble_members"] == 2 and len(set(record["member_seeds"])) == 2
+        assert deployed.selector == {n.name: n.selector for n in NETWORKS}[name]  # --no-nn-time: the paper's inputs
     assert "`--nn-ensemble`" in (out / "report.md").read_text() and summary["settings"]["nn_ensemble"] == 2
     with pytest.raises(ValueError, match="choose one"):
         reduced(tmp_path, nn_ensemble=2, nn_seeds=2)

@@ -12,7 +12,7 @@ from adroit_msgs_py.policy_payloads import NearestNeighbourPolicySet
 from adroit_policy_node.controller import PolicyRefused, build_controller, check_horizon
 from adroit_policy_node.episode import EpisodeConfig, EpisodeRunner, PolicyFault
 from adroit_policy_node.nearest import key_of
-from adroit_policy_node.nn_policy import MLPConfig, build_mlp, feature_dim, policy_from_module
+from adroit_policy_node.nn_policy import MLPConfig, build_mlp, feature_dim, features, policy_from_module
 from adroit_policy_node.noise import smoothed_noise
 from policy_factories import random_frame, random_lg, random_nn, random_set
 
@@ -147,7 +147,8 @@ def test_nearest_neighbour_key_is_configurable():
 
 @pytest.mark.parametrize("selector, layout, n_in", [
     ("full_state", HAND_OBJECT, 100), ("proprio_touch", HAND_OBJECT, 109), ("proprio", HAND_OBJECT, 88),
-    ("full_state", HAND, 88), ("proprio_touch", HAND, 109)])
+    ("full_state", HAND, 88), ("proprio_touch", HAND, 109), ("proprio_touch+time", HAND_OBJECT, 110),
+    ("full_state+time", HAND, 89), ("proprio+time", HAND_OBJECT, 89)])
 def test_nn_policy_matches_a_numpy_forward_pass(selector, layout, n_in):
     rng = np.random.default_rng(9)
     assert feature_dim(selector, layout) == n_in
@@ -155,17 +156,23 @@ def test_nn_policy_matches_a_numpy_forward_pass(selector, layout, n_in):
     controller = build_controller(policy, layout)
     assert controller.horizon is None
     frame = random_frame(rng, layout)
-    if selector == "full_state":
+    t = 37
+    base = selector.removesuffix("+time")
+    if base == "full_state":
         f = frame.x
     else:
         parts = [frame.x[layout.slice(s)] for s in ("q", "qdot", "pressure")]
-        f = np.concatenate(parts + ([frame.observations["tactile"]] if selector == "proprio_touch" else []))
+        f = np.concatenate(parts + ([frame.observations["tactile"]] if base == "proprio_touch" else []))
+    if selector.endswith("+time"):  # the control step is the last input
+        f = np.append(f, t)
+        with pytest.raises(ValueError, match="control step"):
+            features(selector, layout, frame.x, frame.observations)
     h = (f - policy.input_mean) / policy.input_std
     for i, (w, b) in enumerate(zip(policy.weights, policy.biases)):
         h = w @ h + b
         h = np.maximum(h, 0.0) if i < len(policy.weights) - 1 else h
     episode, _ = controller.start_episode(frame.x, frame.observations)
-    np.testing.assert_allclose(episode.mean(0, frame.x, frame.observations), h, atol=1e-12)
+    np.testing.assert_allclose(episode.mean(t, frame.x, frame.observations), h, atol=1e-12)
 
 
 def test_default_mlp_is_six_by_150_and_exports_to_a_payload():

@@ -8,7 +8,8 @@ builds its torch network from them.
 * `NeuralNetworkPolicy` (``NeuralNetworkPolicy/1``): a ReLU MLP
   u = W_L relu(... relu(W_1 z + b_1) ...) + b_L on normalised features
   z = (f - input_mean) / input_std, where f is chosen by `selector` (see
-  `SELECTORS`). Time-invariant; optional constant exploration factor `chol`.
+  `SELECTORS`). Time-invariant unless its selector ends in ``+time`` (then the
+  episode's control step is its last input); optional constant exploration factor `chol`.
 * `NearestNeighbourPolicySet` (``NearestNeighbourPolicySet/1``): N local
   `LinearGaussianPolicy` objects of one shape, each with the key value of the
   initial state it was trained from (by default the object's orientation); the
@@ -31,12 +32,32 @@ from adroit_msgs_py.payloads import LinearGaussianPolicy, _array, _expect_shape,
 SELECTOR_FULL_STATE = "full_state"
 SELECTOR_PROPRIO_TOUCH = "proprio_touch"
 SELECTOR_PROPRIO = "proprio"
+TIME_SUFFIX = "+time"
 SELECTORS: dict[str, str] = {
     SELECTOR_FULL_STATE: "the whole state vector x of the layout",
     SELECTOR_PROPRIO_TOUCH: "q, qdot, pressure (from x) then the 21 touch forces (N)",
     SELECTOR_PROPRIO: "q, qdot, pressure (from x): no object pose, no touch",
 }
-"""Observation selectors of the NN policy: which features feed the network, in order."""
+SELECTORS.update({f"{name}{TIME_SUFFIX}": f"{text}, then the control step t of the episode (0, 1, ... at 20 Hz)"
+                  for name, text in list(SELECTORS.items())})
+"""Observation selectors of the NN policy: which features feed the network, in order. A selector
+ending in `TIME_SUFFIX` adds the episode's control step as the last feature: the network is then
+a function of time as well, as the time-varying local controllers it imitates are."""
+
+
+def timed(selector: str) -> bool:
+    """Whether `selector` feeds the network the control step (ends in `TIME_SUFFIX`)."""
+    return selector.endswith(TIME_SUFFIX)
+
+
+def with_time(selector: str) -> str:
+    """The selector of `selector`'s features followed by the control step."""
+    return selector if timed(selector) else selector + TIME_SUFFIX
+
+
+def untimed(selector: str) -> str:
+    """`selector` without the control step."""
+    return selector[:-len(TIME_SUFFIX)] if timed(selector) else selector
 
 MAX_LAYERS = 64
 DEFAULT_KEY_SEGMENTS: tuple[str, ...] = ("obj_rot",)
@@ -52,7 +73,7 @@ def _version(value: int) -> int:
 
 @dataclass(frozen=True, eq=False)
 class NeuralNetworkPolicy:
-    """A time-invariant ReLU MLP policy with its input normalisation.
+    """A ReLU MLP policy with its input normalisation; time-invariant unless its selector is `timed`.
 
     Attributes:
         weights: per layer (out_i, in_i) matrices, torch's nn.Linear layout.

@@ -1,10 +1,11 @@
 """The neural-network policy (paper section 8.4): a ReLU MLP on selected, normalised features.
 
-    f = features(selector, x, obs)          see `adroit_msgs_py.policy_payloads.SELECTORS`
+    f = features(selector, x, obs[, t])     see `adroit_msgs_py.policy_payloads.SELECTORS`
     z = (f - input_mean) / input_std
     u = W_L relu(... relu(W_1 z + b_1) ...) + b_L
 
-The network is time-invariant. It runs in torch in float64, so the node's
+The network is time-invariant, unless its selector is `timed` (``...+time``): then the
+episode's control step t (0 at the first frame) is its last feature. It runs in torch in float64, so the node's
 output equals the learner's evaluation of the same payload. The learner builds
 a network with `build_mlp`, trains it, and exports it with `policy_from_module`.
 """
@@ -23,6 +24,8 @@ from adroit_msgs_py.policy_payloads import (
     SELECTOR_PROPRIO,
     SELECTOR_PROPRIO_TOUCH,
     NeuralNetworkPolicy,
+    timed,
+    untimed,
 )
 from adroit_policy_node.controller import KIND_NEURAL_NETWORK, EpisodeController, Observations, PolicyRefused
 from adroit_policy_node.episode import OBS_TACTILE
@@ -45,22 +48,32 @@ class MLPConfig:
 
 def feature_dim(selector: str, layout: StateLayout) -> int:
     """Length of the feature vector of `selector` under `layout`."""
-    if selector == SELECTOR_FULL_STATE:
-        return layout.dim
+    clock = int(timed(selector))
+    base = untimed(selector)
+    if base == SELECTOR_FULL_STATE:
+        return layout.dim + clock
     proprio = sum(layout.slice(s).stop - layout.slice(s).start for s in PROPRIO_SEGMENTS)
-    return proprio + (N_TOUCH if selector == SELECTOR_PROPRIO_TOUCH else 0)
+    return proprio + (N_TOUCH if base == SELECTOR_PROPRIO_TOUCH else 0) + clock
 
 
-def features(selector: str, layout: StateLayout, x: np.ndarray, obs: Observations) -> np.ndarray:
-    """The network input (feature_dim,) for state x (dx,) and the frame's observations."""
-    if selector == SELECTOR_FULL_STATE:
-        return x
-    parts = [x[layout.slice(s)] for s in PROPRIO_SEGMENTS]
-    if selector == SELECTOR_PROPRIO_TOUCH:
-        parts.append(obs[OBS_TACTILE])
-    elif selector != SELECTOR_PROPRIO:
-        raise ValueError(f"unknown selector {selector!r}")
-    return np.concatenate(parts)
+def features(selector: str, layout: StateLayout, x: np.ndarray, obs: Observations,
+             t: int | None = None) -> np.ndarray:
+    """The network input (feature_dim,) for state x (dx,), the frame's observations and, for a
+    `timed` selector, the control step t of the episode."""
+    base = untimed(selector)
+    if base == SELECTOR_FULL_STATE:
+        parts = [x]
+    else:
+        parts = [x[layout.slice(s)] for s in PROPRIO_SEGMENTS]
+        if base == SELECTOR_PROPRIO_TOUCH:
+            parts.append(obs[OBS_TACTILE])
+        elif base != SELECTOR_PROPRIO:
+            raise ValueError(f"unknown selector {selector!r}")
+    if timed(selector):
+        if t is None:
+            raise ValueError(f"selector {selector!r}: the network takes the control step t; none given")
+        parts.append(np.array([float(t)]))
+    return np.concatenate(parts) if len(parts) > 1 else parts[0]
 
 
 def build_mlp(n_in: int, n_out: int, config: MLPConfig = MLPConfig(), seed: int = 0) -> nn.Sequential:
@@ -134,7 +147,7 @@ class NeuralNetworkController:
 
     def mean(self, t: int, x: np.ndarray, obs: Observations) -> np.ndarray:
         """(du,) network output for state x (dx,) and observations (needs ``"tactile"`` for proprio_touch)."""
-        z = (features(self.policy.selector, self.layout, x, obs) - self.policy.input_mean) / self.policy.input_std
+        z = (features(self.policy.selector, self.layout, x, obs, t) - self.policy.input_mean) / self.policy.input_std
         with torch.inference_mode():
             return self.network(torch.from_numpy(z)).numpy()
 

@@ -146,10 +146,11 @@ class TrainReport:
 
 
 def sample_features(selector: str, layout: StateLayout, sample: Sample) -> np.ndarray:
-    """(T, n_in) network inputs of a sample's steps 0..T-1 (the frames its actions answered)."""
+    """(T, n_in) network inputs of a sample's steps 0..T-1 (the frames its actions answered; a `timed`
+    selector's last column is the step t)."""
     obs = sample.observations
     rows = [features(selector, layout, sample.states[t], {OBS_TACTILE: obs[OBS_TACTILE][t]} if OBS_TACTILE in obs
-                     else {}) for t in range(sample.horizon)]
+                     else {}, t) for t in range(sample.horizon)]
     return np.asarray(rows, dtype=np.float64)
 
 

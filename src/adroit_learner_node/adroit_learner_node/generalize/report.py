@@ -80,7 +80,7 @@ def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float],
     out, span = study.out, (-study.s.span_deg / 2, study.s.span_deg / 2)
     entries = [("nearest_neighbour", "15", "nearest neighbour (full state: tube orientation)", PAPER_NEAREST,
                 "90.8 %")]
-    entries += [(n.name, n.paper_figure, f"{n.hidden_layers}x{n.width}, inputs {n.selector}", n.paper_success,
+    entries += [(n.name, n.paper_figure, f"{n.hidden_layers}x{n.width}, inputs {study.selector(n)}", n.paper_success,
                  n.paper_note) for n in study.s.networks]
     rates, held, rows, text = {}, {}, [], []
     for name, fig, what, paper, note in entries:
@@ -119,7 +119,10 @@ def training_section(study: Study, sections: list[str]) -> None:
            "the spread of the local policy's samples, tube untouched; `--nn-augment`, ours: the paper's plain "
            "regression is `--nn-augment 0`); " if study.s.nn_augment else " (`--nn-augment 0`: plain regression, "
            "as the paper); ") +
-        f"{int(round(100 * 0.15))} % of the trajectories held out; early stopping on the validation loss.\n\n"
+        f"{int(round(100 * 0.15))} % of the trajectories held out; early stopping on the validation loss. "
+        + ("The networks also take the episode's control step t as their last input (`+time` selectors, "
+           "`--nn-time`, ours: `--no-nn-time` gives the paper's time-invariant networks).\n\n" if study.s.nn_time
+           else "The networks are time-invariant, as the paper's (`--no-nn-time`).\n\n")
         + selection_text(study, reports) + ensemble_text(study, reports) + "![](figures/training.png)\n\n" + table)
 
 
@@ -249,7 +252,7 @@ def _report_text(study: Study, summary: dict, sections: list[str]) -> str:
     held = summary["paper_rule_success"]
     rows = [["nearest neighbour, random orientations (fig. 15)", fg.pct(summary["nearest_neighbor_success"]),
              fg.pct(held["nearest_neighbor_success"]), "90.8 %", ">= 90 %"]]
-    rows += [[f"{n.name}: {n.hidden_layers}x{n.width}, inputs {n.selector} (fig. {n.paper_figure})",
+    rows += [[f"{n.name}: {n.hidden_layers}x{n.width}, inputs {study.selector(n)} (fig. {n.paper_figure})",
               fg.pct(summary[f"{n.name}_success"]), fg.pct(held[f"{n.name}_success"]), n.paper_note,
               ISSUE_TARGETS.get(n.name, "")] for n in s.networks]
     rows.append([f"best single local policy, c{summary['best_local_condition']:02d} (fig. 14)",

@@ -102,6 +102,11 @@ class StudySettings:
         nn_ensemble: each network is the mean of this many trainings (seeds as `nn_seeds`
             uses them), merged into one wider MLP (`distill.ensemble`; ours, the paper trains
             one); 1 = a single training. Not together with `nn_seeds` > 1.
+        nn_time: the networks also take the episode's control step t (the `+time` selectors;
+            ours, the paper's networks are time-invariant). The local controllers they imitate
+            are time-varying, and all conditions start from the same hand pose, so before
+            contact a time-invariant network cannot tell when the operator's strategies curl,
+            turn or lift. Measured on the default study: docs/generalize.md.
         horizon: episode length T, steps of 50 ms (default: the demonstration's, 120).
         init_noise: initial-state noise of every trial, fraction of each variable's range.
         caveat_noise: the randomised initial state of the caveat study (hand joints and
@@ -132,6 +137,7 @@ class StudySettings:
     nn_seeds: int = 1
     nn_select_trials: int = 30
     nn_ensemble: int = 3
+    nn_time: bool = True
     horizon: int | None = None
     init_noise: float = 0.01
     caveat_noise: float = 0.05
@@ -508,9 +514,15 @@ class Study:
         """The `DistillConfig` of one network's j-th training (torch is imported only here and in the workers)."""
         from adroit_learner_node.generalize.distill import DistillConfig
 
-        return DistillConfig(net.selector, net.hidden_layers, net.width, max_epochs=self.s.max_epochs,
+        return DistillConfig(self.selector(net), net.hidden_layers, net.width, max_epochs=self.s.max_epochs,
                              seed=self.s.seed + 1000 * j, augment=self.s.nn_augment,
                              augment_scale=self.s.nn_augment_scale)
+
+    def selector(self, net: NetworkSpec) -> str:
+        """The inputs of `net` in this study: its selector, followed by the control step with `nn_time`."""
+        from adroit_msgs_py.policy_payloads import with_time
+
+        return with_time(net.selector) if self.s.nn_time else net.selector
 
     def candidate(self, name: str, j: int) -> tuple[Path, Path]:
         """(policy, training report) of a network's j-th training; with one training, the network's own files."""
@@ -701,6 +713,9 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nn-ensemble", type=int, default=d.nn_ensemble,
                         help="trainings averaged into each network (one wider MLP); 1 = a single "
                              "training, as the paper (default %(default)s)")
+    parser.add_argument("--nn-time", action=argparse.BooleanOptionalAction, default=d.nn_time,
+                        help="the networks also take the episode's control step; --no-nn-time = "
+                             "time-invariant, as the paper (default %(default)s)")
     parser.add_argument("--max-epochs", type=int, default=d.max_epochs, help="training bound (default %(default)s)")
     parser.add_argument("--network-samples", choices=NETWORK_SAMPLES, default=d.network_samples,
                         help="episodes the networks learn from: those that pick the tube up, or all "

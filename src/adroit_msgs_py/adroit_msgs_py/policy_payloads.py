@@ -50,14 +50,14 @@ def timed(selector: str) -> bool:
     return selector.endswith(TIME_SUFFIX)
 
 
-def with_time(selector: str) -> str:
-    """The selector of `selector`'s features followed by the control step."""
-    return selector if timed(selector) else selector + TIME_SUFFIX
-
-
 def untimed(selector: str) -> str:
     """`selector` without the control step."""
-    return selector[:-len(TIME_SUFFIX)] if timed(selector) else selector
+    return selector.removesuffix(TIME_SUFFIX)
+
+
+def with_time(selector: str) -> str:
+    """The selector of `selector`'s features followed by the control step."""
+    return untimed(selector) + TIME_SUFFIX
 
 MAX_LAYERS = 64
 DEFAULT_KEY_SEGMENTS: tuple[str, ...] = ("obj_rot",)

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from adroit_msgs_py.layout import HAND_OBJECT
-from adroit_msgs_py.policy_payloads import SELECTOR_FULL_STATE, SELECTOR_PROPRIO, SELECTOR_PROPRIO_TOUCH
+from adroit_msgs_py.policy_payloads import SELECTOR_FULL_STATE, SELECTOR_PROPRIO, SELECTOR_PROPRIO_TOUCH, with_time
 from adroit_learner_node.generalize import trials as tr
 
 
@@ -520,8 +520,6 @@ class Study:
 
     def selector(self, net: NetworkSpec) -> str:
         """The inputs of `net` in this study: its selector, followed by the control step with `nn_time`."""
-        from adroit_msgs_py.policy_payloads import with_time
-
         return with_time(net.selector) if self.s.nn_time else net.selector
 
     def candidate(self, name: str, j: int) -> tuple[Path, Path]:

@@ -48,6 +48,34 @@ def test_a_run_writes_its_outputs_and_resumes_where_it_stopped(tmp_path, short_t
     source.close()
 
 
+def test_a_yaw_spread_starts_each_episode_at_its_own_heading_around_the_tasks(tmp_path):
+    import math
+    from dataclasses import replace
+
+    from adroit_learner_node import pickup
+
+    task = replace(make_task("pickup", "scratch", horizon=2), sim_params={
+        names.PARAM_SCENE: "pickup", names.PARAM_INITIAL_YAW: math.radians(30.0)})
+    source = InProcessSampleSource(task.sim_params, task.layout)
+    spread = LearningRun(task, source, RunSettings(1, 6, 3, tmp_path / "a", yaw_spread_deg=9.0), LearnerConfig())
+    yaws = [r.object_yaw_rad for r in spread.requests(0)]
+    assert all(math.radians(21.0) <= y <= math.radians(39.0) for y in yaws)
+    assert len(set(yaws)) == 6 and yaws != [r.object_yaw_rad for r in spread.requests(1)]
+    again = LearningRun(task, source, RunSettings(1, 6, 3, tmp_path / "b", yaw_spread_deg=9.0), LearnerConfig())
+    assert [r.object_yaw_rad for r in again.requests(0)] == yaws
+    assert json.loads((tmp_path / "a" / "run.json").read_text())["yaw_spread_deg"] == 9.0
+    # The heading reaches the physics: each sample's tube starts where its request said (within the
+    # mocap noise, 0.15 deg measured; the spread is 18 deg wide).
+    rot = task.layout.slice("obj_rot")
+    for request, sample in zip(spread.requests(0)[:2], source.collect(spread.policy(), spread.requests(0)[:2])):
+        assert pickup.yaw_of(sample.states[0, rot]) == pytest.approx(request.object_yaw_rad, abs=0.01)  # mocap noise
+    plain = LearningRun(task, source, RunSettings(1, 2, 3, tmp_path / "c"), LearnerConfig())
+    assert [r.object_yaw_rad for r in plain.requests(0)] == [None, None]
+    source.close()
+    with pytest.raises(ValueError, match="yaw_spread_deg"):
+        RunSettings(1, 1, 0, tmp_path, yaw_spread_deg=float("nan"))
+
+
 def test_tasks_and_variants_are_named_as_documented():
     for variant in ("assisted", "against"):
         for target in ("curl", "point"):

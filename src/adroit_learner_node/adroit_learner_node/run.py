@@ -19,6 +19,7 @@ loses at most the iteration in progress.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from adroit_msgs_py import names
 from adroit_msgs_py.layout import CYLINDER_NAMES
 from adroit_msgs_py.payloads import LinearGaussianPolicy
 from adroit_learner_node.algorithm.config import LearnerConfig
@@ -38,6 +40,8 @@ ROWS_KEY = "run_metrics_rows"
 """Checkpoint entry holding the metrics rows (JSON strings) of the finished iterations."""
 SEED_STRIDE = 10_000
 """Episodes per run seed; seeds stay below the sim's 2**31 - 1 limit for run seeds < 200_000."""
+YAW_SEED_KEY = 0x9A3
+"""Second word of an episode's heading seed, so that the heading's draw is not the noise's."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,10 @@ class RunSettings:
         out_dir: the run directory.
         resume: continue from the checkpoint in `out_dir`.
         noise_sigma: smoothing of the exploration noise in steps (paper: 2; 0 = white).
+        yaw_spread_deg: each episode's object heading is drawn uniform within +- this of the
+            task's own (its ``initial_state.object_yaw_rad``, 0 if unset), seeded by the episode;
+            0 = every episode at the task's heading. A local policy that will be deployed over
+            a range of headings learns from that range (docs/generalize.md).
     """
 
     iterations: int
@@ -59,8 +67,11 @@ class RunSettings:
     out_dir: Path
     resume: bool = False
     noise_sigma: float = 2.0
+    yaw_spread_deg: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.yaw_spread_deg) and 0 <= self.yaw_spread_deg <= 90):
+            raise ValueError(f"yaw_spread_deg: expected 0..90, got {self.yaw_spread_deg}")
         if self.iterations < 1 or self.samples < 1:
             raise ValueError(f"iterations and samples: expected >= 1, got {self.iterations}, {self.samples}")
         if not 0 <= self.seed < 200_000:
@@ -119,7 +130,8 @@ class LearningRun:
     def _write_run_info(self) -> None:
         info = {"task": self.task.name, "variant": self.task.variant, "horizon": self.task.horizon,
                 "layout": self.task.layout.name, "iterations": self.settings.iterations,
-                "samples": self.settings.samples, "seed": self.settings.seed, "sim_params": self.task.sim_params}
+                "samples": self.settings.samples, "seed": self.settings.seed, "sim_params": self.task.sim_params,
+                "yaw_spread_deg": self.settings.yaw_spread_deg}
         (self.out / "run.json").write_text(json.dumps(info, indent=2) + "\n")
 
     def requests(self, iteration: int) -> list[EpisodeRequest]:
@@ -127,8 +139,16 @@ class LearningRun:
         base = self.settings.seed * SEED_STRIDE + iteration * self.settings.samples
         noise = self.learner.initial_state_noise()
         return [EpisodeRequest(noise_seed=base + i, init_seed=base + i, init_noise_fraction=noise,
-                               noise_sigma=self.settings.noise_sigma)
+                               object_yaw_rad=self.episode_yaw(base + i), noise_sigma=self.settings.noise_sigma)
                 for i in range(self.settings.samples)]
+
+    def episode_yaw(self, episode_seed: int) -> float | None:
+        """The object heading of one episode, rad: None (the task's own) without a spread."""
+        spread = math.radians(self.settings.yaw_spread_deg)
+        if spread == 0:
+            return None
+        centre = float(self.task.sim_params.get(names.PARAM_INITIAL_YAW, 0.0))
+        return centre + float(np.random.default_rng([episode_seed, YAW_SEED_KEY]).uniform(-spread, spread))
 
     def policy(self) -> LinearGaussianPolicy:
         return close_valves(self.learner.policy(), self.task.closed_valves)

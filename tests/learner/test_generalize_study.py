@@ -108,6 +108,23 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     # The local policies learn with the study's trust region: epsilon = kl_step * T at the first update.
     first = json.loads((out / "conditions" / "c00" / "run" / "metrics.jsonl").read_text().splitlines()[0])
     assert first["epsilon"] == pytest.approx(settings.kl_step * settings.horizon)
+    # By default they learn over their whole cell: headings within +- half a cell of the condition
+    # (7.5 deg here) and the evaluations' initial-state noise from the first iteration.
+    from adroit_learner_node.generalize.study import _local_learning
+
+    run_info = json.loads((out / "conditions" / "c00" / "run" / "run.json").read_text())
+    assert run_info["yaw_spread_deg"] == pytest.approx(7.5)
+    init = _local_learning(dict(demo=str(out / "conditions" / "c00" / "demo.npz"), horizon=settings.horizon,
+                                kl_step=settings.kl_step, init_noise=settings.init_noise))[1].init_policy
+    assert (init.initial_state_noise, init.robustify_from_iteration) == (settings.init_noise, 0)
+    assert "`--learn-cell`" in report
+    # The networks' data start over each condition's cell too (--nn-data-cell).
+    # Each episode starts at its own heading (within the initial-state noise, which moves the tube too).
+    asked = Study(settings).data_angles(0)
+    assert all(abs(a - Study(settings).angles[0]) <= 7.5 for a in asked) and np.ptp(asked) > 2.0
+    starts = [pickup.yaw_of(x[0, LAY.slice("obj_rot")]) for x in data["states"]]
+    assert starts == pytest.approx(np.radians(asked), abs=0.03)
+    assert "`--nn-data-cell`" in report
     # Each network trained twice; the kept one is the candidate with the best selection success.
     from adroit_learner_node.generalize.study import choose_candidate
 
@@ -178,7 +195,7 @@ def test_reduced_study_with_ensembles_deploys_the_mean_of_every_training(tmp_pat
     from adroit_learner_node.generalize.distill import ensemble
     from adroit_policy_node.policy_files import load_policy
 
-    settings = reduced(tmp_path, nn_ensemble=2, trials=1, nn_time=False,
+    settings = reduced(tmp_path, nn_ensemble=2, trials=1, nn_time=False, learn_cell=False, nn_data_cell=False,
                        networks=tuple(replace(n, hidden_layers=1, width=8) for n in NETWORKS))
     summary = Study(settings).run()
     out = settings.out
@@ -191,5 +208,16 @@ def test_reduced_study_with_ensembles_deploys_the_mean_of_every_training(tmp_pat
         assert record["ensemble_members"] == 2 and len(set(record["member_seeds"])) == 2
         assert deployed.selector == {n.name: n.selector for n in NETWORKS}[name]  # --no-nn-time: the paper's inputs
     assert "`--nn-ensemble`" in (out / "report.md").read_text() and summary["settings"]["nn_ensemble"] == 2
+    # --no-learn-cell: the paper's learning, every episode at the condition's heading.
+    assert json.loads((out / "conditions" / "c01" / "run" / "run.json").read_text())["yaw_spread_deg"] == 0.0
+    assert "`--no-learn-cell`" in (out / "report.md").read_text()
+    # --no-nn-data-cell: every data episode of a condition at its heading (within the initial-state noise).
+    from adroit_learner_node import pickup
+    from adroit_learner_node.outputs import load_npz
+
+    data = load_npz(out / "conditions" / "c01" / "samples.npz")
+    starts = [pickup.yaw_of(x[0, LAY.slice("obj_rot")]) for x in data["states"]]
+    assert Study(settings).data_angles(1) == [Study(settings).angles[1]] * settings.nn_samples
+    assert starts == pytest.approx([math.radians(Study(settings).angles[1])] * len(starts), abs=0.03)
     with pytest.raises(ValueError, match="choose one"):
         reduced(tmp_path, nn_ensemble=2, nn_seeds=2)

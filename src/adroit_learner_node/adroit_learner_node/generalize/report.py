@@ -58,7 +58,7 @@ def condition_figures(study: Study, sections: list[str]) -> dict:
     sections.append(
         "## Local policies (paper figures 12, 13, 14)\n\n"
         f"Each condition's demonstration (open-loop replay) and local policy ({study.s.iterations} iterations "
-        f"from it), {trials} trials each at headings uniform within ±{study.half_cell:g}° of the condition "
+        f"from it, {learning_episodes(study)}), {trials} trials each at headings uniform within ±{study.half_cell:g}° of the condition "
         f"(figs. 12, 13), and each local policy on {trials} headings uniform over the whole range (fig. 14). "
         "Paper: most demonstrations succeed at their own angle but brittlely; learning widens every "
         "condition's success region up to its neighbours'; no local policy covers the range (no single "
@@ -112,7 +112,11 @@ def training_section(study: Study, sections: list[str]) -> None:
     atomic_text(study.out / "tables" / "training.md", table)
     sections.append(
         "## Network training (paper section 8.4)\n\n"
-        f"{study.s.nn_samples} samples of each local policy from its own initial state, with its exploration "
+        f"{study.s.nn_samples} samples of each local policy "
+        + (f"from headings uniform within ±{study.half_cell:g}° of its condition (`--nn-data-cell`, ours; "
+           "`--no-nn-data-cell`: from the condition's heading)" if study.s.nn_data_cell
+           else "from its own initial state (`--no-nn-data-cell`)")
+        + f", with its exploration "
         f"noise times {study.s.nn_noise_scale:g} (`--nn-noise-scale`); the networks learn from {used_episodes(reports, study.s.network_samples)}; "
         "targets: the local controllers' mean actions at the visited states"
         + (f", and at {study.s.nn_augment} perturbed copies of each (within {study.s.nn_augment_scale:g} times "
@@ -124,6 +128,15 @@ def training_section(study: Study, sections: list[str]) -> None:
            "`--nn-time`, ours: `--no-nn-time` gives the paper's time-invariant networks).\n\n" if study.s.nn_time
            else "The networks are time-invariant, as the paper's (`--no-nn-time`).\n\n")
         + selection_text(study, reports) + ensemble_text(study, reports) + "![](figures/training.png)\n\n" + table)
+
+
+def learning_episodes(study: Study) -> str:
+    """Where the local policies' learning episodes start (`StudySettings.learn_cell`)."""
+    if study.s.learn_cell:
+        return (f"learning from episodes at headings uniform within ±{study.half_cell:g}° of the condition "
+                f"with initial-state noise {study.s.init_noise:g}, `--learn-cell`, ours; `--no-learn-cell` "
+                "learns at the condition's heading alone, as the paper's section 7")
+    return "learning from episodes at the condition's heading alone, as the paper's section 7 (`--no-learn-cell`)"
 
 
 def ensemble_text(study: Study, reports: dict) -> str:

@@ -11,11 +11,12 @@ its artefacts atomically and skipped when they exist (``--resume``):
 1. demos: the scripted operator's demonstration per condition (``conditions/cNN/demo.npz``,
    and its open-loop replay ``replay.npz``);
 2. locals: a local policy per condition learned from its demonstration
-   (pickup task, variant demo; `LearningRun` checkpoints every iteration in
-   ``conditions/cNN/run``, ``local.npz`` when finished), and the controller its
-   learning starts from, the demonstration's teleop law (``start.npz``);
-3. samples: `nn_samples` episodes of each local policy from its own initial
-   state, with its exploration noise times `nn_noise_scale` (``conditions/cNN/samples.npz``);
+   (pickup task, variant demo; with `learn_cell` from episodes spread over the condition's
+   cell; `LearningRun` checkpoints every iteration in ``conditions/cNN/run``, ``local.npz``
+   when finished), and the controller its learning starts from, the demonstration's
+   teleop law (``start.npz``);
+3. samples: `nn_samples` episodes of each local policy (with `nn_data_cell` from headings
+   over its cell), with its exploration noise times `nn_noise_scale` (``conditions/cNN/samples.npz``);
 4. networks: the four networks of `NETWORKS` distilled from them (`distill`), each the
    ensemble of `nn_ensemble` trainings (``networks/<name>_seedJ.npz``, merged into ``policies/<name>.npz``);
 5. evaluations (``evals/<name>/<label>.jsonl``): see `Study.evaluations`;
@@ -107,6 +108,16 @@ class StudySettings:
             are time-varying, and all conditions start from the same hand pose, so before
             contact a time-invariant network cannot tell when the operator's strategies curl,
             turn or lift. Measured on the default study: docs/generalize.md.
+        learn_cell: each local policy learns from episodes spread over its whole cell: headings
+            uniform within +- half a cell of its condition and `init_noise`, from the first
+            iteration (ours; False = every learning episode at the condition's heading without
+            noise, which is how the paper's section 7 learns one policy). The nearest-neighbour
+            policy deploys a local policy over its whole cell, and learning at one heading lost
+            the start's success elsewhere in it (docs/generalize.md).
+        nn_data_cell: the networks' data episodes of each local policy start at headings uniform
+            within +- half a cell of its condition (ours; False = all at the condition's heading).
+            The networks then see every heading, each labelled by the local policy that nearest
+            neighbour deploys there, and not only the ten conditions' (docs/generalize.md).
         horizon: episode length T, steps of 50 ms (default: the demonstration's, 120).
         init_noise: initial-state noise of every trial, fraction of each variable's range.
         caveat_noise: the randomised initial state of the caveat study (hand joints and
@@ -138,6 +149,8 @@ class StudySettings:
     nn_select_trials: int = 30
     nn_ensemble: int = 3
     nn_time: bool = True
+    learn_cell: bool = True
+    nn_data_cell: bool = True
     horizon: int | None = None
     init_noise: float = 0.01
     caveat_noise: float = 0.05
@@ -248,6 +261,9 @@ def _local_learning(job: dict):
     task = make_task("pickup", "demo", demo=demo, horizon=job["horizon"])
     config = pickup.learner_config(task_config("pickup"))
     config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job["kl_step"]))
+    if job.get("init_noise", 0.0) > 0:
+        config = replace(config, init_policy=replace(config.init_policy, initial_state_noise=job["init_noise"],
+                                                     robustify_from_iteration=0))
     return task, config, pickup.demo_learner(config, task, demo)
 
 
@@ -259,7 +275,8 @@ def learn_job(job: dict) -> str:
 
     task, config, learner = _local_learning(job)
     source = InProcessSampleSource(task.sim_params, task.layout)
-    settings = RunSettings(job["iterations"], job["samples"], job["seed"], Path(job["run"]), resume=True)
+    settings = RunSettings(job["iterations"], job["samples"], job["seed"], Path(job["run"]), resume=True,
+                           yaw_spread_deg=job.get("yaw_spread_deg", 0.0))
     try:
         LearningRun(task, source, settings, config, initial=learner).run()
     finally:
@@ -466,7 +483,9 @@ class Study:
         jobs = [dict(demo=str(self.path(i, "demo.npz")), run=str(self.path(i, "run")),
                      local=str(self.path(i, "local.npz")), start=str(self.path(i, "start.npz")),
                      iterations=self.s.iterations, samples=self.s.samples, horizon=self.s.horizon,
-                     kl_step=self.s.kl_step, seed=self.s.seed * 100 + i) for i in range(self.s.conditions)]
+                     kl_step=self.s.kl_step, seed=self.s.seed * 100 + i,
+                     yaw_spread_deg=self.half_cell if self.s.learn_cell else 0.0,
+                     init_noise=self.s.init_noise if self.s.learn_cell else 0.0) for i in range(self.s.conditions)]
         for job in jobs:  # no simulation: the teleop law is written down from the demonstration
             if not Path(job["start"]).exists():
                 start_job(job)
@@ -500,12 +519,19 @@ class Study:
             if target.exists():
                 progress.advance("episode", self.s.nn_samples)
                 continue
-            specs = [tr.TrialSpec(str(self.path(i, "local.npz")), yaw, self.sample_seed(i, k), self.s.init_noise,
-                                  noise_scale=self.s.nn_noise_scale) for k in range(self.s.nn_samples)]
+            specs = [tr.TrialSpec(str(self.path(i, "local.npz")), a, self.sample_seed(i, k), self.s.init_noise,
+                                  noise_scale=self.s.nn_noise_scale) for k, a in enumerate(self.data_angles(i))]
             arrays = pool.map(tr.run_sample, specs, lambda: progress.advance("episode", condition=i))
             from adroit_learner_node.outputs import atomic_save_npz
 
             atomic_save_npz(target, {k: np.stack([a[k] for a in arrays]) for k in arrays[0]})
+
+    def data_angles(self, i: int) -> list[float]:
+        """The headings of condition i's episodes in the networks' data (`StudySettings.nn_data_cell`)."""
+        a = self.angles[i]
+        if not self.s.nn_data_cell:
+            return [a] * self.s.nn_samples
+        return uniform_angles(self.s.nn_samples, a - self.half_cell, a + self.half_cell, (self.s.seed, 5, i))
 
     def sample_seed(self, i: int, k: int) -> int:
         return tr.TRIAL_SEED_BASE + self.s.seed * 1_000_000 + 900_000 + i * 1000 + k
@@ -714,6 +740,13 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nn-time", action=argparse.BooleanOptionalAction, default=d.nn_time,
                         help="the networks also take the episode's control step; --no-nn-time = "
                              "time-invariant, as the paper (default %(default)s)")
+    parser.add_argument("--nn-data-cell", action=argparse.BooleanOptionalAction, default=d.nn_data_cell,
+                        help="the networks' data episodes start over each local policy's cell; "
+                             "--no-nn-data-cell = at its condition's heading (default %(default)s)")
+    parser.add_argument("--learn-cell", action=argparse.BooleanOptionalAction, default=d.learn_cell,
+                        help="local policies learn from episodes spread over their cell (headings and "
+                             "initial-state noise); --no-learn-cell = all at the condition's heading, "
+                             "as the paper's section 7 (default %(default)s)")
     parser.add_argument("--max-epochs", type=int, default=d.max_epochs, help="training bound (default %(default)s)")
     parser.add_argument("--network-samples", choices=NETWORK_SAMPLES, default=d.network_samples,
                         help="episodes the networks learn from: those that pick the tube up, or all "

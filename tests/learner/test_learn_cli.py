@@ -81,8 +81,11 @@ def test_learn_attaches_to_a_running_graph(tmp_path, domain_id, launch):
            params={names.PARAM_TIMING: names.TIMING_LOCKSTEP, names.PARAM_STATE_LAYOUT: task.layout.name})
     out = tmp_path / "attached"
     proc = adroit(["learn", "positioning", "--attach", "--namespaces", "/lab/w0", "--iterations", "1",
-                   "--samples", "2", "--out", str(out), "--no-video"], domain_id, tmp_path / "attach.log")
+                   "--samples", "2", "--out", str(out), "--no-video", "--yaw-spread-deg", "5"], domain_id,
+                  tmp_path / "attach.log")
     assert proc.wait(timeout=300) == 0, (tmp_path / "attach.log").read_text()[-3000:]
     assert [r["iteration"] for r in rows(out)] == [0]
+    # --yaw-spread-deg reaches the learner node's parameter and its run settings.
+    assert json.loads((out / "run.json").read_text())["yaw_spread_deg"] == 5.0
     # Only the learner was started by the command: its logs directory holds the learner's log alone.
     assert sorted(p.name for p in (out / "logs").iterdir()) == ["adroit_learner.log"]

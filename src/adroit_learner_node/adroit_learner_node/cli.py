@@ -2,7 +2,7 @@
 
     adroit learn TASK [--variant V] [--target P] [--iterations K] [--samples N] [--workers W]
                       [--seed S] [--out DIR] [--resume] [--config YAML] [--attach] [--no-video]
-                      [--demo FILE.mcap]
+                      [--demo FILE.mcap] [--yaw-spread-deg D]
     adroit demo record --out FILE.mcap [--operator scripted --angle DEG [--timing T]]
     adroit evaluate POLICY_OR_DEMO --scene pickup (--angles A0:A1:STEP | --random N) [--trials M] --out DIR
 
@@ -46,6 +46,9 @@ def add_learn_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-video", action="store_true", help="skip the MP4 of the final policy")
     parser.add_argument("--demo", type=Path, default=None,
                         help="pickup: start from this demonstration (.mcap); without it, from scratch")
+    parser.add_argument("--yaw-spread-deg", type=float, default=0.0,
+                        help="each episode's tube heading uniform within +- this of the task's, deg "
+                             "(default 0: every episode at the task's heading)")
 
 
 def learner_params(args, task, out: Path, namespaces: list[str]) -> dict:
@@ -55,6 +58,7 @@ def learner_params(args, task, out: Path, namespaces: list[str]) -> dict:
         names.PARAM_OUTPUT_DIR: str(out.resolve()), names.PARAM_WORKERS: namespaces, "seed": args.seed,
         "resume": bool(args.resume), "config": str(args.config.resolve()) if args.config else "",
         "demo": str(args.demo.resolve()) if args.demo else "",
+        "yaw_spread_deg": float(args.yaw_spread_deg),
     }
 
 

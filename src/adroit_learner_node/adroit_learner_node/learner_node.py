@@ -27,6 +27,7 @@ from adroit_learner_node.sample_source import RosSampleSource
 from adroit_learner_node.tasks import make_task, task_config
 
 _S, _I, _B = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_BOOL
+_D = ParameterType.PARAMETER_DOUBLE
 _SA = ParameterType.PARAMETER_STRING_ARRAY
 
 PARAMETERS = (
@@ -42,6 +43,8 @@ PARAMETERS = (
     ("config", "", _S, "learner configuration YAML ('' = defaults)"),
     ("episode_timeout_s", 120, _I, "how long to wait for one episode, s"),
     ("demo", "", _S, "pickup: demonstration recording (.mcap) to start from ('' = from scratch)"),
+    ("yaw_spread_deg", 0.0, _D, "each episode's object heading uniform within +- this of the task's, deg "
+                                "(0 = every episode at the task's heading)"),
 )
 
 
@@ -71,13 +74,18 @@ class LearnerNode(Node):
         config = load_config(self.p("config")) if self.p("config") else task_config(task.name)
         if task.name == "pickup" and not self.p("config"):
             config = pickup.learner_config(config)
-        settings = RunSettings(self.p(names.PARAM_ITERATIONS), self.p(names.PARAM_SAMPLES), self.p("seed"),
-                               self.p(names.PARAM_OUTPUT_DIR), self.p("resume"))
+        settings = self.run_settings()
         source = RosSampleSource(self, list(self.p(names.PARAM_WORKERS)), float(self.p("episode_timeout_s")))
         self.get_logger().info(f"waiting for workers {list(self.p(names.PARAM_WORKERS))}")
         source.wait_ready()
         initial = pickup.demo_learner(config, task, demo) if demo is not None and task.variant == "demo" else None
         return LearningRun(task, source, settings, config, on_iteration=self.report, initial=initial)
+
+    def run_settings(self) -> RunSettings:
+        """The `RunSettings` of the parameters (ValueError names a bad one)."""
+        return RunSettings(self.p(names.PARAM_ITERATIONS), self.p(names.PARAM_SAMPLES), self.p("seed"),
+                           self.p(names.PARAM_OUTPUT_DIR), self.p("resume"),
+                           yaw_spread_deg=float(self.p("yaw_spread_deg")))
 
     def _demo(self):
         """The `demo` parameter's demonstration, or None."""

@@ -278,3 +278,24 @@ def test_no_admissible_eta_keeps_the_previous_controller_instead_of_failing(monk
     assert result.kept_previous and not result.converged
     assert result.controller is prev and result.kl == 0.0 and result.eta == 1.0
     assert result.eta_raises > 0
+
+
+@pytest.mark.parametrize("over_budget", ["nearest", "keep"])
+def test_a_search_ending_over_the_budget_keeps_the_previous_controller_if_asked(over_budget):
+    """One pass from a far eta ends far over the budget: "nearest" returns that controller, "keep" p_hat."""
+    rng = np.random.default_rng(9)
+    dyn, cost = lq_problem(rng)
+    prev = random_controller(rng, *dyn.f.shape, 2)
+    config = TrajOptConfig(max_dual_iterations=1, over_budget=over_budget)
+    result = traj_opt.update_trajectory(cost, dyn, prev, 0.05, 1e-6, config)
+    nearest = traj_opt.update_trajectory(cost, dyn, prev, 0.05, 1e-6, TrajOptConfig(max_dual_iterations=1))
+    assert nearest.kl > 10 * 0.05 and not nearest.converged and not nearest.kept_previous
+    if over_budget == "keep":
+        assert result.kept_previous and result.controller is prev and result.kl == 0.0 and result.eta == 1e-6
+    else:
+        assert result.controller is not prev and result.kl == nearest.kl
+    # Within the budget nothing changes: the converged search returns its controller either way.
+    met = traj_opt.update_trajectory(cost, dyn, prev, 0.05, 1e-6, TrajOptConfig(over_budget=over_budget))
+    assert met.converged and not met.kept_previous and abs(met.kl - 0.05) < 0.1 * 0.05
+    with pytest.raises(ValueError, match="over_budget"):
+        TrajOptConfig(over_budget="always")

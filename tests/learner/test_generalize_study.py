@@ -54,7 +54,8 @@ def reduced(tmp_path, **changes) -> StudySettings:
 
 
 def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
-    settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2, nn_ensemble=1, kl_step=0.2)
+    settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2, nn_ensemble=1, kl_step=0.2,
+                       over_budget="keep")
     summary = Study(settings).run()
     out = settings.out
     for key in ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
@@ -117,6 +118,11 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     init = _local_learning(dict(demo=str(out / "conditions" / "c00" / "demo.npz"), horizon=settings.horizon,
                                 kl_step=settings.kl_step, init_noise=settings.init_noise))[1].init_policy
     assert (init.initial_state_noise, init.robustify_from_iteration) == (settings.init_noise, 0)
+    # --over-budget keep reaches the local policies' trajectory update.
+    job = Study(settings).learning_jobs()[0]
+    assert job["over_budget"] == "keep" and _local_learning(job)[1].traj_opt.over_budget == "keep"
+    with pytest.raises(ValueError, match="--over-budget"):
+        replace(settings, over_budget="sometimes")
     assert "`--learn-cell`" in report
     # The networks' data start over each condition's cell too (--nn-data-cell).
     # Each episode starts at its own heading (within the initial-state noise, which moves the tube too).

@@ -100,6 +100,10 @@ class DynamicsConfig:
         _positive("dynamics", "initial_state_var_floor", self.initial_state_var_floor)
 
 
+OVER_BUDGET = ("nearest", "keep")
+"""`TrajOptConfig.over_budget` choices."""
+
+
 @dataclass(frozen=True)
 class TrajOptConfig:
     """KL-constrained LQG update (traj_opt.py).
@@ -112,6 +116,11 @@ class TrajOptConfig:
         max_dual_iterations: bound on backward/forward passes of the eta search.
         eta_raise: first increment of eta when Q_uu is not positive definite
             (relative to eta, at least this absolute value); it doubles per failure.
+        over_budget: what the update does when the search ends with no controller within
+            (1 + kl_tolerance) epsilon: "nearest" returns the one nearest the budget (the
+            default, as every measured figure was made); "keep" keeps the previous controller
+            (``kept_previous``), so no update leaves its trust region. Measured on the
+            generalisation study's local policies: docs/learner_algorithm.md.
     """
 
     kl_step: float = 0.5
@@ -121,8 +130,11 @@ class TrajOptConfig:
     kl_tolerance: float = 0.1
     max_dual_iterations: int = 50
     eta_raise: float = 1e-4
+    over_budget: str = "nearest"
 
     def __post_init__(self) -> None:
+        _require(self.over_budget in OVER_BUDGET, "traj_opt", "over_budget", f"expected one of {list(OVER_BUDGET)}",
+                 self.over_budget)
         for name in ("kl_step", "min_eta", "max_eta", "initial_eta", "eta_raise"):
             _positive("traj_opt", name, getattr(self, name))
         _require(self.min_eta < self.max_eta, "traj_opt", "max_eta", "expected > min_eta", self.max_eta)

@@ -46,6 +46,12 @@ per step: at large eta, V = Q_xx - Q_xu Q_uu^-1 Q_ux is a cancellation of large
 terms, and its rounding error grows by that factor squared per step backwards),
 the update keeps the previous controller (KL 0, ``kept_previous``) rather than
 fail the run; the next iteration's samples give a new fit.
+
+A search that ends (iterations spent, or the bracket closed at max_eta) without a
+controller within the budget returns the one nearest it by default
+(``over_budget: nearest``); with ``over_budget: keep`` it keeps the previous controller
+instead. With the same fitted dynamics, large eta can give a KL far over the budget
+(measured: up to 1450 against 1.2), and accepting that controller left the trust region.
 """
 
 from __future__ import annotations
@@ -224,6 +230,8 @@ def update_trajectory(cost: QuadraticCost, dyn: LinearDynamics, prev: LinearGaus
         if bracket.hi <= bracket.lo * (1.0 + 1e-9):
             break
         eta = bracket.next_eta(trial, epsilon)
+    if config.over_budget == "keep" and best.kl > (1.0 + config.kl_tolerance) * epsilon:
+        return TrajOptResult(prev, eta0, 0.0, epsilon, False, iteration, problem.raises, kept_previous=True)
     return _result(best, epsilon, False, iteration, problem.raises)
 
 

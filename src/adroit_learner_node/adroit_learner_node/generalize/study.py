@@ -42,6 +42,7 @@ import numpy as np
 
 from adroit_msgs_py.layout import HAND_OBJECT
 from adroit_msgs_py.policy_payloads import SELECTOR_FULL_STATE, SELECTOR_PROPRIO, SELECTOR_PROPRIO_TOUCH, with_time
+from adroit_learner_node.algorithm.config import OVER_BUDGET
 from adroit_learner_node.generalize import trials as tr
 
 
@@ -85,6 +86,9 @@ class StudySettings:
             epsilon = kl_step * T before step adaptation). 0.1, a fifth of the learner's
             general default: from the teleop law the first step at 0.5 raised the cost of
             most conditions and lost successes (docs/generalize.md).
+        over_budget: the local policies' `TrajOptConfig.over_budget`: "nearest" (default) takes the
+            controller nearest the KL budget when the dual search ends over it; "keep" keeps the
+            previous controller (docs/learner_algorithm.md).
         trials: per evaluation cell (neighbourhood, whole range, random orientations).
         cv_trials: per cross-validation cell at a named condition (default trials // 5, >= 2).
         nn_samples: episodes of each local policy in the networks' training data (paper: 50).
@@ -139,6 +143,7 @@ class StudySettings:
     iterations: int = 10
     samples: int = 5
     kl_step: float = 0.1
+    over_budget: str = "nearest"
     trials: int = 100
     cv_trials: int | None = None
     nn_samples: int = 50
@@ -173,6 +178,8 @@ class StudySettings:
         if not (0 <= self.nn_augment <= 100 and math.isfinite(self.nn_augment_scale) and self.nn_augment_scale >= 0):
             raise ValueError(f"--nn-augment in 0..100 and a finite --nn-augment-scale >= 0 expected, got "
                              f"{self.nn_augment}, {self.nn_augment_scale}")
+        if self.over_budget not in OVER_BUDGET:
+            raise ValueError(f"--over-budget: expected one of {list(OVER_BUDGET)}, got {self.over_budget!r}")
         if not (math.isfinite(self.kl_step) and self.kl_step > 0):
             raise ValueError(f"--kl-step: expected a finite value > 0, got {self.kl_step}")
         if not (1 <= self.nn_seeds <= 10 and self.nn_select_trials >= 1):
@@ -260,7 +267,8 @@ def _local_learning(job: dict):
     demo = tr.load_demo_npz(Path(job["demo"]))
     task = make_task("pickup", "demo", demo=demo, horizon=job["horizon"])
     config = pickup.learner_config(task_config("pickup"))
-    config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job["kl_step"]))
+    config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job["kl_step"],
+                                              over_budget=job.get("over_budget", "nearest")))
     if job.get("init_noise", 0.0) > 0:
         config = replace(config, init_policy=replace(config.init_policy, initial_state_noise=job["init_noise"],
                                                      robustify_from_iteration=0))
@@ -479,13 +487,17 @@ class Study:
         progress.advance("demo", len(jobs) - len(pending))
         pool.map(demo_job, pending, lambda: progress.advance("demo"))
 
-    def local_policies(self, pool: tr.TrialPool, progress: Progress) -> None:
-        jobs = [dict(demo=str(self.path(i, "demo.npz")), run=str(self.path(i, "run")),
+    def learning_jobs(self) -> list[dict]:
+        """The jobs of the local policies' learning (`learn_job`), one per condition."""
+        return [dict(demo=str(self.path(i, "demo.npz")), run=str(self.path(i, "run")),
                      local=str(self.path(i, "local.npz")), start=str(self.path(i, "start.npz")),
                      iterations=self.s.iterations, samples=self.s.samples, horizon=self.s.horizon,
-                     kl_step=self.s.kl_step, seed=self.s.seed * 100 + i,
+                     kl_step=self.s.kl_step, over_budget=self.s.over_budget, seed=self.s.seed * 100 + i,
                      yaw_spread_deg=self.half_cell if self.s.learn_cell else 0.0,
                      init_noise=self.s.init_noise if self.s.learn_cell else 0.0) for i in range(self.s.conditions)]
+
+    def local_policies(self, pool: tr.TrialPool, progress: Progress) -> None:
+        jobs = self.learning_jobs()
         for job in jobs:  # no simulation: the teleop law is written down from the demonstration
             if not Path(job["start"]).exists():
                 start_job(job)
@@ -715,6 +727,9 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--span-deg", type=float, default=d.span_deg, help="range they span, deg (default %(default)s)")
     parser.add_argument("--iterations", type=int, default=d.iterations, help="per local policy (default %(default)s)")
     parser.add_argument("--samples", type=int, default=d.samples, help="episodes per iteration (default %(default)s)")
+    parser.add_argument("--over-budget", choices=OVER_BUDGET, default=d.over_budget,
+                        help="a local policy's update whose KL search ends over the budget: take the "
+                             "controller nearest it, or keep the previous one (default %(default)s)")
     parser.add_argument("--kl-step", type=float, default=d.kl_step,
                         help="the local policies' KL budget per time step (default %(default)s)")
     parser.add_argument("--trials", type=int, default=d.trials, help="per evaluation (default %(default)s)")

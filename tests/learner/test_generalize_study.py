@@ -115,12 +115,12 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
 
     run_info = json.loads((out / "conditions" / "c00" / "run" / "run.json").read_text())
     assert run_info["yaw_spread_deg"] == pytest.approx(7.5)
-    init = _local_learning(dict(demo=str(out / "conditions" / "c00" / "demo.npz"), horizon=settings.horizon,
-                                kl_step=settings.kl_step, init_noise=settings.init_noise))[1].init_policy
-    assert (init.initial_state_noise, init.robustify_from_iteration) == (settings.init_noise, 0)
-    # --over-budget keep reaches the local policies' trajectory update.
     job = Study(settings).learning_jobs()[0]
-    assert job["over_budget"] == "keep" and _local_learning(job)[1].traj_opt.over_budget == "keep"
+    config = _local_learning(job)[1]
+    assert (config.init_policy.initial_state_noise, config.init_policy.robustify_from_iteration) == (
+        settings.init_noise, 0)
+    # --over-budget keep reaches the local policies' trajectory update.
+    assert job["over_budget"] == "keep" and config.traj_opt.over_budget == "keep"
     with pytest.raises(ValueError, match="--over-budget"):
         replace(settings, over_budget="sometimes")
     assert "`--learn-cell`" in report

@@ -67,7 +67,8 @@ def test_a_yaw_spread_starts_each_episode_at_its_own_heading_around_the_tasks(tm
     # The heading reaches the physics: each sample's tube starts where its request said (within the
     # mocap noise, 0.15 deg measured; the spread is 18 deg wide).
     rot = task.layout.slice("obj_rot")
-    for request, sample in zip(spread.requests(0)[:2], source.collect(spread.policy(), spread.requests(0)[:2])):
+    requests = spread.requests(0)[:2]
+    for request, sample in zip(requests, source.collect(spread.policy(), requests)):
         assert pickup.yaw_of(sample.states[0, rot]) == pytest.approx(request.object_yaw_rad, abs=0.01)  # mocap noise
     plain = LearningRun(task, source, RunSettings(1, 2, 3, tmp_path / "c"), LearnerConfig())
     assert [r.object_yaw_rad for r in plain.requests(0)] == [None, None]

@@ -219,9 +219,7 @@ def update_trajectory(cost: QuadraticCost, dyn: LinearDynamics, prev: LinearGaus
         try:
             trial = problem.trial(eta)
         except NoFeasibleEta:
-            if best is not None and best.kl <= (1.0 + config.kl_tolerance) * epsilon:
-                return _result(best, epsilon, False, iteration, problem.raises)
-            return TrajOptResult(prev, eta0, 0.0, epsilon, False, iteration, problem.raises, kept_previous=True)
+            return _unfinished(best, prev, eta0, epsilon, iteration, problem.raises, config, keep=True)
         best = _better(best, trial, epsilon)
         bracket.admit(trial)
         if _converged(trial, bracket, epsilon, config.kl_tolerance):
@@ -230,9 +228,17 @@ def update_trajectory(cost: QuadraticCost, dyn: LinearDynamics, prev: LinearGaus
         if bracket.hi <= bracket.lo * (1.0 + 1e-9):
             break
         eta = bracket.next_eta(trial, epsilon)
-    if config.over_budget == "keep" and best.kl > (1.0 + config.kl_tolerance) * epsilon:
-        return TrajOptResult(prev, eta0, 0.0, epsilon, False, iteration, problem.raises, kept_previous=True)
-    return _result(best, epsilon, False, iteration, problem.raises)
+    return _unfinished(best, prev, eta0, epsilon, iteration, problem.raises, config,
+                       keep=config.over_budget == "keep")
+
+
+def _unfinished(best: Trial | None, prev: LinearGaussianController, eta0: float, epsilon: float,
+                iterations: int, raises: int, config: TrajOptConfig, keep: bool) -> TrajOptResult:
+    """The result of a search that did not converge: its best trial, unless there is none, or
+    `keep` is set and that trial is over the budget; then the previous controller (KL 0)."""
+    if best is not None and (not keep or best.kl <= (1.0 + config.kl_tolerance) * epsilon):
+        return _result(best, epsilon, False, iterations, raises)
+    return TrajOptResult(prev, eta0, 0.0, epsilon, False, iterations, raises, kept_previous=True)
 
 
 def _converged(trial: Trial, bracket: Bracket, epsilon: float, tol: float) -> bool:

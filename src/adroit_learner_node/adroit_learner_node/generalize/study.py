@@ -540,10 +540,9 @@ class Study:
 
     def data_angles(self, i: int) -> list[float]:
         """The headings of condition i's episodes in the networks' data (`StudySettings.nn_data_cell`)."""
-        a = self.angles[i]
         if not self.s.nn_data_cell:
-            return [a] * self.s.nn_samples
-        return uniform_angles(self.s.nn_samples, a - self.half_cell, a + self.half_cell, (self.s.seed, 5, i))
+            return [self.angles[i]] * self.s.nn_samples
+        return self.cell_angles(i, self.s.nn_samples, 5)
 
     def sample_seed(self, i: int, k: int) -> int:
         return tr.TRIAL_SEED_BASE + self.s.seed * 1_000_000 + 900_000 + i * 1000 + k
@@ -642,8 +641,12 @@ class Study:
         return tr.TRIAL_SEED_BASE + self.s.seed * 1_000_000 + block * 1000
 
     def neighbourhood(self, i: int) -> list[float]:
+        return self.cell_angles(i, self.s.trials, 2)
+
+    def cell_angles(self, i: int, n: int, stream: int) -> list[float]:
+        """(n,) headings uniform within +- half a cell of condition i, drawn from the study's seed and `stream`."""
         a = self.angles[i]
-        return uniform_angles(self.s.trials, a - self.half_cell, a + self.half_cell, (self.s.seed, 2, i))
+        return uniform_angles(n, a - self.half_cell, a + self.half_cell, (self.s.seed, stream, i))
 
     def first_evaluations(self) -> list[Evaluation]:
         """Figures 12a, 12b (and the learner's start beside it), 14, 15, 17-20 and the cross-validation

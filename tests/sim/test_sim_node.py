@@ -12,6 +12,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -200,9 +201,9 @@ def test_out_of_range_commands_are_clipped_and_counted(lockstep):
     assert int(lockstep.counters()["clipped_values"]) >= 40
 
 
-def _set(client: TestNode, name: str, value: ParameterValue):
+def _set(client: TestNode, name: str, value: ParameterValue, ns: str = NS):
     req = SetParameters.Request(parameters=[Parameter(name=name, value=value)])
-    return client.call(SetParameters, f"{NS}/sim/set_parameters", req).results[0]
+    return client.call(SetParameters, f"{ns}/sim/set_parameters", req).results[0]
 
 
 def test_invalid_parameters_are_refused_with_a_reason(graph, lockstep):
@@ -267,3 +268,41 @@ def test_invalid_start_parameter_is_refused_with_a_reason(graph):
     proc = graph.sim(namespace=f"{NS}/bad", timing="bogus")
     assert wait_for(lambda: not proc.alive(), 30)
     assert proc.proc.returncode != 0 and "timing" in proc.log()
+
+
+def test_a_reset_waits_for_readers_that_just_joined_and_names_one_that_never_matches(graph):
+    ns = f"{NS}/join"
+    graph.sim(namespace=ns, timing="lockstep", scene="rotation", reset_match_timeout_s=20.0)
+    client = graph.client
+    reset = client.node.create_client(Trigger, f"{ns}/{names.RESET}")
+    assert reset.wait_for_service(timeout_sec=60)
+    # Readers in a participant that joins now (as a controller started a moment before the
+    # learner's first reset), and the reset at once from another one.
+    readers = TestNode(graph.domain)
+    try:
+        streams = {t: [] for t in TOPIC_TYPES}
+        for topic, typ in TOPIC_TYPES.items():
+            readers.node.create_subscription(typ, f"{ns}/{topic}", streams[topic].append, qos.LOCKSTEP)
+        future = reset.call_async(Trigger.Request())
+        assert wait_for(future.done, 30)
+        answer = json.loads(future.result().message)
+        assert answer["unmatched"] == []
+
+        def frame_zero_everywhere() -> bool:
+            return all(any(from_time_msg(m.header.stamp) == answer["stamp_ns"] for m in list(msgs))
+                       for msgs in streams.values())
+        assert wait_for(frame_zero_everywhere, 10), {t: len(m) for t, m in streams.items()}
+        # A reader that can never match (it asks for durability the sim does not offer) is named once.
+        never = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        tactile = f"{ns}/{names.TACTILE_STATES}"
+        assert _set(client, names.PARAM_RESET_MATCH_TIMEOUT,
+                    ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1.0), ns).successful
+        readers.node.create_subscription(JointState, tactile, lambda _: None, never)
+        assert wait_for(lambda: client.node.count_subscribers(tactile) == 2, 10)
+        first = json.loads(client.call(Trigger, f"{ns}/{names.RESET}").message)
+        assert first["unmatched"] == [tactile]
+        again = json.loads(client.call(Trigger, f"{ns}/{names.RESET}").message)
+        assert again["unmatched"] == [] and again["stamp_ns"] > first["stamp_ns"]
+    finally:
+        readers.close()

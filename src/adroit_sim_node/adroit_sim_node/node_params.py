@@ -62,6 +62,9 @@ def _parameter_table() -> list[tuple[str, Any, str, dict, bool]]:
          _float(1.0, 500.0), False),
         (names.PARAM_COMMAND_TIMEOUT, 0.5, "realtime watchdog: vent all valves after this long "
          "without a valid command, s", _float(0.01, 10.0), False),
+        (names.PARAM_RESET_MATCH_TIMEOUT, 5.0, "lockstep: longest a reset waits for every discovered "
+         "subscriber of the sensor topics (and one of joint_states) to be matched before it publishes "
+         "frame 0, s", _float(0.0, 60.0), False),
         (names.PARAM_INITIAL_POSE, "", "initial hand pose: " + " | ".join(scenes.HAND_POSES)
          + " ('' = the scene's default)", dict(type=_S), False),
         (names.PARAM_INITIAL_YAW, 0.0, "initial tube yaw about world z, rad", _float(-math.pi, math.pi), False),

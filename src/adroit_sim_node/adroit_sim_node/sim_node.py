@@ -5,7 +5,12 @@ publishers of the sensor topics, /clock and /diagnostics, the valve-command
 subscription, the reset service and, in realtime, the pacing timer.
 
 * lockstep: ``reset`` publishes frame 0 (every sensor topic with one stamp, and
-  /clock) before it answers; each accepted valve command advances exactly
+  /clock) before it answers. A reliable volatile writer drops what it publishes
+  before it has matched a reader, so the reset first waits, at most
+  ``reset_match_timeout_s``, until every subscriber the graph knows of each sensor
+  topic (and at least one of joint_states) is matched; a controller started just
+  before the first reset then gets that frame. The response names any topic still
+  unmatched; each accepted valve command advances exactly
   `PHYSICS_STEPS_PER_CONTROL` physics steps and publishes the next frame. Sim time
   never goes backwards: a reset takes one control period, so every stamp is unique;
   the reset response's message is JSON with frame 0's ``stamp_ns``.
@@ -86,6 +91,7 @@ class SimNode(Node):
         self.counters = Counters()
         self._lock = threading.Lock()
         self._draw = 0
+        self._waited_out: dict[str, int] = {}  # topic -> subscriber count a reset waited out
         self._last_event: str = ""
         self._last_level = DiagnosticStatus.OK
         self._last_report = 0.0
@@ -187,7 +193,40 @@ class SimNode(Node):
             self._report_event(f"instability reset: {exc}", level=DiagnosticStatus.ERROR)
 
     # -- reset -----------------------------------------------------------------
+    def _sensor_publishers(self) -> list:
+        pubs = [self._pub_joints, self._pub_cylinders, self._pub_tactile]
+        if self._has_object:
+            pubs += [self._pub_markers, self._pub_pose, self._pub_twist]
+        return pubs
+
+    def _unmatched(self) -> dict[str, int]:
+        """Sensor topics with fewer matched subscribers than the graph shows (joint_states: than one).
+
+        Maps each to the count it waits for. A topic already waited out at that count
+        (a reader with incompatible QoS never matches) is not waited for again.
+        """
+        out = {}
+        for pub in self._sensor_publishers():
+            wanted = max(self.count_subscribers(pub.topic_name), int(pub is self._pub_joints))
+            if pub.get_subscription_count() < wanted and self._waited_out.get(pub.topic_name) != wanted:
+                out[pub.topic_name] = wanted
+        return out
+
+    def _wait_matched(self) -> list[str]:
+        """Lockstep: wait, at most reset_match_timeout_s, for `_unmatched` to empty; returns what is left."""
+        deadline = time.monotonic() + self.params.value(names.PARAM_RESET_MATCH_TIMEOUT)
+        unmatched = self._unmatched()
+        while unmatched and time.monotonic() < deadline:
+            time.sleep(0.01)
+            unmatched = self._unmatched()
+        if unmatched:
+            self._waited_out.update(unmatched)
+            self.get_logger().warning(f"reset: publishing frame 0 unmatched on {sorted(unmatched)}; "
+                                      "not waiting for them again until their subscribers change")
+        return sorted(unmatched)
+
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        unmatched = self._wait_matched() if self.lockstep else []
         with self._lock:
             try:
                 initial = self._next_initial()
@@ -200,7 +239,8 @@ class SimNode(Node):
             stamp = self._publish_frame(reading)
         response.success = True
         response.message = json.dumps({"stamp_ns": stamp, "seed": initial.seed, "draw": initial.draw,
-                                       "hand_pose": initial.hand_pose, "timing": self.timing})
+                                       "hand_pose": initial.hand_pose, "timing": self.timing,
+                                       "unmatched": unmatched})
         return response
 
     # -- realtime --------------------------------------------------------------

@@ -281,15 +281,18 @@ def test_no_admissible_eta_keeps_the_previous_controller_instead_of_failing(monk
 
 
 @pytest.mark.parametrize("over_budget", ["nearest", "keep"])
-def test_a_search_ending_over_the_budget_keeps_the_previous_controller_if_asked(over_budget):
-    """One pass from a far eta ends far over the budget: "nearest" returns that controller, "keep" p_hat."""
+def test_a_search_ending_over_the_budget_keeps_the_previous_controller_unless_asked(over_budget):
+    """One pass from a far eta ends far over the budget: "keep" (the default) returns p_hat, "nearest"
+    that controller."""
     rng = np.random.default_rng(9)
     dyn, cost = lq_problem(rng)
     prev = random_controller(rng, *dyn.f.shape, 2)
     config = TrajOptConfig(max_dual_iterations=1, over_budget=over_budget)
     result = traj_opt.update_trajectory(cost, dyn, prev, 0.05, 1e-6, config)
-    nearest = traj_opt.update_trajectory(cost, dyn, prev, 0.05, 1e-6, TrajOptConfig(max_dual_iterations=1))
+    nearest = traj_opt.update_trajectory(cost, dyn, prev, 0.05, 1e-6,
+                                         TrajOptConfig(max_dual_iterations=1, over_budget="nearest"))
     assert nearest.kl > 10 * 0.05 and not nearest.converged and not nearest.kept_previous
+    assert TrajOptConfig().over_budget == "keep"
     if over_budget == "keep":
         assert result.kept_previous and result.controller is prev and result.kl == 0.0 and result.eta == 1e-6
     else:

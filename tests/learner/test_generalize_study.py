@@ -55,7 +55,7 @@ def reduced(tmp_path, **changes) -> StudySettings:
 
 def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2, nn_ensemble=1, kl_step=0.2,
-                       over_budget="keep")
+                       over_budget="nearest")
     summary = Study(settings).run()
     out = settings.out
     for key in ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
@@ -119,8 +119,10 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     config = _local_learning(job)[1]
     assert (config.init_policy.initial_state_noise, config.init_policy.robustify_from_iteration) == (
         settings.init_noise, 0)
-    # --over-budget keep reaches the local policies' trajectory update.
-    assert job["over_budget"] == "keep" and config.traj_opt.over_budget == "keep"
+    # --over-budget nearest (keep is the default) reaches the local policies' trajectory update.
+    assert job["over_budget"] == "nearest" and config.traj_opt.over_budget == "nearest"
+    default_job = Study(replace(settings, over_budget=StudySettings.over_budget)).learning_jobs()[0]
+    assert _local_learning(default_job)[1].traj_opt.over_budget == "keep"
     with pytest.raises(ValueError, match="--over-budget"):
         replace(settings, over_budget="sometimes")
     assert "`--learn-cell`" in report

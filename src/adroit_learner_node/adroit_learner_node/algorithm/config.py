@@ -117,10 +117,10 @@ class TrajOptConfig:
         eta_raise: first increment of eta when Q_uu is not positive definite
             (relative to eta, at least this absolute value); it doubles per failure.
         over_budget: what the update does when the search ends with no controller within
-            (1 + kl_tolerance) epsilon: "nearest" returns the one nearest the budget (the
-            default, as every measured figure was made); "keep" keeps the previous controller
-            (``kept_previous``), so no update leaves its trust region. Measured on the
-            generalisation study's local policies: docs/learner_algorithm.md.
+            (1 + kl_tolerance) epsilon: "keep" (the default) keeps the previous controller
+            (``kept_previous``), so no update leaves its trust region; "nearest" returns the
+            one nearest the budget whatever its KL (the default before; measured against
+            each other in docs/learner_algorithm.md).
     """
 
     kl_step: float = 0.5
@@ -130,7 +130,7 @@ class TrajOptConfig:
     kl_tolerance: float = 0.1
     max_dual_iterations: int = 50
     eta_raise: float = 1e-4
-    over_budget: str = "nearest"
+    over_budget: str = "keep"
 
     def __post_init__(self) -> None:
         _require(self.over_budget in OVER_BUDGET, "traj_opt", "over_budget", f"expected one of {list(OVER_BUDGET)}",

@@ -48,10 +48,13 @@ the update keeps the previous controller (KL 0, ``kept_previous``) rather than
 fail the run; the next iteration's samples give a new fit.
 
 A search that ends (iterations spent, or the bracket closed at max_eta) without a
-controller within the budget returns the one nearest it by default
-(``over_budget: nearest``); with ``over_budget: keep`` it keeps the previous controller
-instead. With the same fitted dynamics, large eta can give a KL far over the budget
-(measured: up to 1450 against 1.2), and accepting that controller left the trust region.
+controller within (1 + tol) epsilon keeps the previous controller by default
+(``over_budget: keep``, ``kept_previous``); ``over_budget: nearest`` returns the trial
+nearest the budget instead, whatever its KL. Such searches happen when the fitted
+dynamics are unstable in closed loop under the previous controller: the predicted
+state covariance then grows by orders of magnitude over the horizon, every KL is
+inflated by it, and even eta = max_eta leaves the KL far over the budget (measured on
+the pickup's local policies: up to 1450 against 1.2; docs/learner_algorithm.md).
 """
 
 from __future__ import annotations

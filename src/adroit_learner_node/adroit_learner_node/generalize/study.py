@@ -42,7 +42,7 @@ import numpy as np
 
 from adroit_msgs_py.layout import HAND_OBJECT
 from adroit_msgs_py.policy_payloads import SELECTOR_FULL_STATE, SELECTOR_PROPRIO, SELECTOR_PROPRIO_TOUCH, with_time
-from adroit_learner_node.algorithm.config import OVER_BUDGET
+from adroit_learner_node.algorithm.config import OVER_BUDGET, TrajOptConfig
 from adroit_learner_node.generalize import trials as tr
 
 
@@ -86,9 +86,9 @@ class StudySettings:
             epsilon = kl_step * T before step adaptation). 0.1, a fifth of the learner's
             general default: from the teleop law the first step at 0.5 raised the cost of
             most conditions and lost successes (docs/generalize.md).
-        over_budget: the local policies' `TrajOptConfig.over_budget`: "nearest" (default) takes the
-            controller nearest the KL budget when the dual search ends over it; "keep" keeps the
-            previous controller (docs/learner_algorithm.md).
+        over_budget: the local policies' `TrajOptConfig.over_budget`: "keep" (default) keeps the
+            previous controller when the dual search ends over the KL budget; "nearest" takes the
+            controller nearest it (docs/learner_algorithm.md).
         trials: per evaluation cell (neighbourhood, whole range, random orientations).
         cv_trials: per cross-validation cell at a named condition (default trials // 5, >= 2).
         nn_samples: episodes of each local policy in the networks' training data (paper: 50).
@@ -143,7 +143,7 @@ class StudySettings:
     iterations: int = 10
     samples: int = 5
     kl_step: float = 0.1
-    over_budget: str = "nearest"
+    over_budget: str = "keep"
     trials: int = 100
     cv_trials: int | None = None
     nn_samples: int = 50
@@ -268,7 +268,7 @@ def _local_learning(job: dict):
     task = make_task("pickup", "demo", demo=demo, horizon=job["horizon"])
     config = pickup.learner_config(task_config("pickup"))
     config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job["kl_step"],
-                                              over_budget=job.get("over_budget", "nearest")))
+                                              over_budget=job.get("over_budget", TrajOptConfig.over_budget)))
     if job.get("init_noise", 0.0) > 0:
         config = replace(config, init_policy=replace(config.init_policy, initial_state_noise=job["init_noise"],
                                                      robustify_from_iteration=0))
@@ -731,8 +731,8 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=d.iterations, help="per local policy (default %(default)s)")
     parser.add_argument("--samples", type=int, default=d.samples, help="episodes per iteration (default %(default)s)")
     parser.add_argument("--over-budget", choices=OVER_BUDGET, default=d.over_budget,
-                        help="a local policy's update whose KL search ends over the budget: take the "
-                             "controller nearest it, or keep the previous one (default %(default)s)")
+                        help="a local policy's update whose KL search ends over the budget: keep the previous "
+                             "controller, or take the one nearest the budget (default %(default)s)")
     parser.add_argument("--kl-step", type=float, default=d.kl_step,
                         help="the local policies' KL budget per time step (default %(default)s)")
     parser.add_argument("--trials", type=int, default=d.trials, help="per evaluation (default %(default)s)")

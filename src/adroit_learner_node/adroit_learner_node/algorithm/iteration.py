@@ -37,7 +37,7 @@ from adroit_learner_node.algorithm.dynamics import (LinearDynamics, dynamics_arr
                                                     fit_dynamics)
 from adroit_learner_node.algorithm.gmm_prior import make_prior, transition_tuples
 from adroit_learner_node.algorithm.init_policy import initial_controller, initial_state_noise
-from adroit_learner_node.algorithm.lqg import LinearGaussianController
+from adroit_learner_node.algorithm.lqg import LinearGaussianController, model_spread
 from adroit_learner_node.algorithm.step_size import adapt_step_mult, improvements, kl_budget
 from adroit_learner_node.algorithm.threads import single_threaded_blas
 from adroit_learner_node.algorithm.traj_opt import update_trajectory
@@ -66,8 +66,11 @@ class IterationReport:
         kl / epsilon / eta / step_mult: the update's KL, budget, dual variable and multiplier.
         predicted_improvement / actual_improvement: of the previous update (None at first).
         converged / dual_iterations / eta_raises / kept_previous: of the eta search
-            (kept_previous: no admissible eta; the controller is unchanged).
+            (kept_previous: no admissible eta, or only controllers over the budget; the
+            controller is unchanged).
         timings: wall times.
+        model_spread: `lqg.model_spread` of the fit under the sampling controller (None
+            when no update ran): about 1 when the fit reproduces the samples' spread.
     """
 
     iteration: int
@@ -88,6 +91,7 @@ class IterationReport:
     eta_raises: int
     kept_previous: bool
     timings: Timings
+    model_spread: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-friendly dict (term costs flattened as ``cost_<name>``)."""
@@ -182,6 +186,7 @@ class TrajectoryLearner:
             return self.policy(), self._skipped_report(states, actions, excluded, t_start)
         marks = [time.perf_counter()]
         dyn = self._fit(states, actions, marks)
+        spread = model_spread(dyn, self.controller, states, self.config.dynamics.initial_state_var_floor)
         cost = self.cost.expand(states, actions)
         marks.append(time.perf_counter())
         predicted, actual = self._adapt_step(cost, dyn)
@@ -189,7 +194,7 @@ class TrajectoryLearner:
         marks.append(time.perf_counter())
         self._advance(_Fit(cost, dyn, self.controller), result.controller, result.eta, states, actions)
         timings = Timings(*np.diff(marks), marks[-1] - t_start)
-        report = self._report(states, actions, excluded, result, predicted, actual, timings)
+        report = self._report(states, actions, excluded, result, predicted, actual, timings, spread)
         return self.policy(), report
 
     def _fit(self, states: np.ndarray, actions: np.ndarray, marks: list[float]) -> LinearDynamics:
@@ -228,11 +233,12 @@ class TrajectoryLearner:
         total = sum(terms.values())
         return float(np.mean(total)), float(np.std(total)), {k: float(np.mean(v)) for k, v in terms.items()}
 
-    def _report(self, states, actions, excluded, result, predicted, actual, timings) -> IterationReport:
+    def _report(self, states, actions, excluded, result, predicted, actual, timings, spread) -> IterationReport:
         mean, std, terms = self._cost_summary(states, actions)
         return IterationReport(self.iteration - 1, len(states), excluded, True, mean, std, terms, result.kl,
                                result.epsilon, result.eta, self.step_mult, predicted, actual, result.converged,
-                               result.dual_iterations, result.eta_raises, result.kept_previous, timings)
+                               result.dual_iterations, result.eta_raises, result.kept_previous, timings,
+                               spread)
 
     def _skipped_report(self, states, actions, excluded, t_start: float) -> IterationReport:
         mean, std, terms = self._cost_summary(states, actions)

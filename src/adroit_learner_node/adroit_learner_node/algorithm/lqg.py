@@ -200,3 +200,22 @@ def expected_cost(cost: QuadraticCost, marg: Marginals) -> np.ndarray:
 def controller_marginals(dyn: LinearDynamics, ctrl: LinearGaussianController) -> Marginals:
     """`forward` for a controller object."""
     return forward(dyn, ctrl.K, ctrl.k, ctrl.cov)
+
+
+def model_spread(dyn: LinearDynamics, ctrl: LinearGaussianController, states: np.ndarray,
+                 var_floor: float) -> float:
+    """How many times wider than the samples the fit predicts the states under `ctrl`.
+
+    max over t < T of sqrt(tr Sigma_t / max(tr S_t, dx var_floor)), with Sigma_t the state
+    covariance of `ctrl` under `dyn` and S_t the (ML) covariance of the (N, T+1, dx) `states`
+    that `ctrl` produced. About 1 for a fit that reproduces its samples' spread; a fit that
+    is unstable in closed loop (while the system is not) is orders of magnitude above it,
+    and the KL it measures is inflated as much (docs/learner_algorithm.md).
+    """
+    T, dx = dyn.horizon, dyn.dx
+    predicted = np.trace(controller_marginals(dyn, ctrl).sigma[:, :dx, :dx], axis1=1, axis2=2)
+    x = np.asarray(states)[:, :T]
+    observed = np.sum(np.var(x, axis=0), axis=1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        ratio = np.sqrt(np.maximum(predicted, 0.0) / np.maximum(observed, dx * var_floor))
+    return float(np.max(ratio)) if np.all(np.isfinite(ratio)) else float("inf")

@@ -85,6 +85,8 @@ def test_learn_attaches_to_a_running_graph(tmp_path, domain_id, launch):
                   tmp_path / "attach.log")
     assert proc.wait(timeout=300) == 0, (tmp_path / "attach.log").read_text()[-3000:]
     assert [r["iteration"] for r in rows(out)] == [0]
+    # The fit's predicted state spread against the samples' is reported (docs/learner_algorithm.md).
+    assert 0.0 < rows(out)[0]["model_spread"] < float("inf")
     # --yaw-spread-deg reaches the learner node's parameter and its run settings.
     assert json.loads((out / "run.json").read_text())["yaw_spread_deg"] == 5.0
     # Only the learner was started by the command: its logs directory holds the learner's log alone.

@@ -101,7 +101,7 @@ class LearnerNode(Node):
         done = row["iteration"] + 1
         elapsed = time.monotonic() - self._start
         left = elapsed / max(done, 1) * (total - done)
-        keys = ("iteration", "cost_mean", "cost_std", "kl", "eta", "step_mult", "success_rate",
+        keys = ("iteration", "cost_mean", "cost_std", "kl", "eta", "step_mult", "model_spread", "success_rate",
                 "final_joint_error_rad", "final_object_angle_error_deg", "lift_height_m")
         values = {k: row[k] for k in keys if k in row}
         self.get_logger().info(
@@ -110,8 +110,9 @@ class LearnerNode(Node):
             f"{left:.0f} s left")
         kept = bool(row.get("kept_previous"))
         if kept:
-            self.get_logger().warning(f"iteration {done}: no admissible eta for the fitted dynamics; "
-                                      "the previous controller is kept")
+            self.get_logger().warning(
+                f"iteration {done}: the previous controller is kept (no admissible eta for the fitted "
+                f"dynamics, or the KL search ended over its budget; model_spread {row.get('model_spread')})")
         status = DiagnosticStatus(level=DiagnosticStatus.WARN if kept else DiagnosticStatus.OK,
                                   name=f"{self.get_name()}: progress",
                                   message=f"iteration {done}/{total}" + (" (previous controller kept)" if kept else ""),

@@ -143,7 +143,7 @@ class StudySettings:
     iterations: int = 10
     samples: int = 5
     kl_step: float = 0.1
-    over_budget: str = "keep"
+    over_budget: str = TrajOptConfig.over_budget
     trials: int = 100
     cv_trials: int | None = None
     nn_samples: int = 50

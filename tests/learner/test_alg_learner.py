@@ -146,13 +146,13 @@ def test_model_spread_is_one_for_the_true_model_and_large_for_a_fit_unstable_in_
     ctrl = lqg.LinearGaussianController.from_covariance(
         np.zeros((T, DU, DX)), np.zeros((T, DU)), np.broadcast_to(0.01 * np.eye(DU), (T, DU, DU)).copy())
     X, _ = rollout(rng, ctrl, n=2000)
-    assert lqg.model_spread(true_dynamics(), ctrl, X, 1e-6) == pytest.approx(1.0, abs=0.1)
+    assert lqg.model_spread(lqg.controller_marginals(true_dynamics(), ctrl), X, 1e-6) == pytest.approx(1.0, abs=0.1)
     # A model whose state transition is 1.3x the plant's grows its spread ~1.3x per step; the samples do not.
     true = true_dynamics()
     F = true.F.copy()
     F[:, :, :DX] *= 1.3
     unstable = LinearDynamics(F, true.f, true.cov, true.x0_mean, true.x0_cov)
-    assert lqg.model_spread(unstable, ctrl, X, 1e-6) > 50.0
+    assert lqg.model_spread(lqg.controller_marginals(unstable, ctrl), X, 1e-6) > 50.0
     # Every learner iteration reports it; fitted from 5 samples of this plant it stays near 1.
     _, reports = learn(config_from_dict({"prior": {"kind": "gaussian"}}), 3)
     assert all(0.3 < r.model_spread < 3.0 for r in reports), [r.model_spread for r in reports]

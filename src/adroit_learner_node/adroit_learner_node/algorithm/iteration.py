@@ -37,7 +37,7 @@ from adroit_learner_node.algorithm.dynamics import (LinearDynamics, dynamics_arr
                                                     fit_dynamics)
 from adroit_learner_node.algorithm.gmm_prior import make_prior, transition_tuples
 from adroit_learner_node.algorithm.init_policy import initial_controller, initial_state_noise
-from adroit_learner_node.algorithm.lqg import LinearGaussianController, model_spread
+from adroit_learner_node.algorithm.lqg import LinearGaussianController, Marginals, controller_marginals, model_spread
 from adroit_learner_node.algorithm.step_size import adapt_step_mult, improvements, kl_budget
 from adroit_learner_node.algorithm.threads import single_threaded_blas
 from adroit_learner_node.algorithm.traj_opt import update_trajectory
@@ -186,10 +186,11 @@ class TrajectoryLearner:
             return self.policy(), self._skipped_report(states, actions, excluded, t_start)
         marks = [time.perf_counter()]
         dyn = self._fit(states, actions, marks)
-        spread = model_spread(dyn, self.controller, states, self.config.dynamics.initial_state_var_floor)
+        marg = controller_marginals(dyn, self.controller)  # of the sampling controller under the new fit
+        spread = model_spread(marg, states, self.config.dynamics.initial_state_var_floor)
         cost = self.cost.expand(states, actions)
         marks.append(time.perf_counter())
-        predicted, actual = self._adapt_step(cost, dyn)
+        predicted, actual = self._adapt_step(cost, marg)
         result = update_trajectory(cost, dyn, self.controller, self._epsilon(), self.eta, self.config.traj_opt)
         marks.append(time.perf_counter())
         self._advance(_Fit(cost, dyn, self.controller), result.controller, result.eta, states, actions)
@@ -211,11 +212,11 @@ class TrajectoryLearner:
     def _epsilon(self) -> float:
         return kl_budget(self.config.traj_opt.kl_step, self.step_mult, self.horizon)
 
-    def _adapt_step(self, cost: QuadraticCost, dyn: LinearDynamics) -> tuple[float | None, float | None]:
+    def _adapt_step(self, cost: QuadraticCost, marg: Marginals) -> tuple[float | None, float | None]:
         if self._prev is None:
             return None, None
         p = self._prev
-        predicted, actual = improvements(p.cost, p.dyn, p.controller, cost, dyn, self.controller)
+        predicted, actual = improvements(p.cost, p.dyn, p.controller, cost, self.controller, marg)
         self.step_mult = adapt_step_mult(self.step_mult, predicted, actual, self.config.step_size)
         return predicted, actual
 

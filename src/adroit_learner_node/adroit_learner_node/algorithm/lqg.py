@@ -202,18 +202,18 @@ def controller_marginals(dyn: LinearDynamics, ctrl: LinearGaussianController) ->
     return forward(dyn, ctrl.K, ctrl.k, ctrl.cov)
 
 
-def model_spread(dyn: LinearDynamics, ctrl: LinearGaussianController, states: np.ndarray,
-                 var_floor: float) -> float:
-    """How many times wider than the samples the fit predicts the states under `ctrl`.
+def model_spread(marg: Marginals, states: np.ndarray, var_floor: float) -> float:
+    """How many times wider than the samples a fit predicts the states under a controller.
 
     max over t < T of sqrt(tr Sigma_t / max(tr S_t, dx var_floor)), with Sigma_t the state
-    covariance of `ctrl` under `dyn` and S_t the (ML) covariance of the (N, T+1, dx) `states`
-    that `ctrl` produced. About 1 for a fit that reproduces its samples' spread; a fit that
-    is unstable in closed loop (while the system is not) is orders of magnitude above it,
-    and the KL it measures is inflated as much (docs/learner_algorithm.md).
+    covariance of the controller under the fit (`marg`, from `controller_marginals`) and S_t
+    the (ML) covariance of the (N, T+1, dx) `states` that controller produced. About 1 for a
+    fit that reproduces its samples' spread; a fit that is unstable in closed loop (while the
+    system is not) is orders of magnitude above it, and the KL it measures is inflated as
+    much (docs/learner_algorithm.md).
     """
-    T, dx = dyn.horizon, dyn.dx
-    predicted = np.trace(controller_marginals(dyn, ctrl).sigma[:, :dx, :dx], axis1=1, axis2=2)
+    T, dx = marg.mu.shape[0], np.asarray(states).shape[2]
+    predicted = np.trace(marg.sigma[:, :dx, :dx], axis1=1, axis2=2)
     x = np.asarray(states)[:, :T]
     observed = np.sum(np.var(x, axis=0), axis=1)
     with np.errstate(over="ignore", invalid="ignore"):

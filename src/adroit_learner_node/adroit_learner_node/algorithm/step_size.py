@@ -26,7 +26,7 @@ import numpy as np
 from adroit_learner_node.algorithm.config import StepSizeConfig
 from adroit_learner_node.algorithm.costs import QuadraticCost
 from adroit_learner_node.algorithm.dynamics import LinearDynamics
-from adroit_learner_node.algorithm.lqg import LinearGaussianController, controller_marginals, expected_cost
+from adroit_learner_node.algorithm.lqg import LinearGaussianController, Marginals, controller_marginals, expected_cost
 
 
 def kl_budget(kl_step: float, step_mult: float, horizon: int) -> float:
@@ -40,12 +40,15 @@ def laplace_cost(cost: QuadraticCost, dyn: LinearDynamics, ctrl: LinearGaussianC
 
 
 def improvements(prev_cost: QuadraticCost, prev_dyn: LinearDynamics, prev_ctrl: LinearGaussianController,
-                 cur_cost: QuadraticCost, cur_dyn: LinearDynamics, cur_ctrl: LinearGaussianController
+                 cur_cost: QuadraticCost, cur_ctrl: LinearGaussianController, cur_marginals: Marginals
                  ) -> tuple[float, float]:
-    """(predicted, actual) improvement of the last update, as in the module docstring."""
+    """(predicted, actual) improvement of the last update, as in the module docstring.
+
+    `cur_marginals` are those of `cur_ctrl` under the current fit D_k (`controller_marginals`).
+    """
     before = laplace_cost(prev_cost, prev_dyn, prev_ctrl)
     predicted = before - laplace_cost(prev_cost, prev_dyn, cur_ctrl)
-    actual = before - laplace_cost(cur_cost, cur_dyn, cur_ctrl)
+    actual = before - float(np.sum(expected_cost(cur_cost, cur_marginals)))
     return predicted, actual
 
 

@@ -315,8 +315,9 @@ def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default(tmp_pat
     from adroit_learner_node.demo.operator import DEMO_DURATION_S, FRONT, STRATEGIES, ScriptedOperator
     from adroit_msgs_py.layout import JOINT_NAMES
 
-    for heading, s in STRATEGIES:  # only the one found with the regrasp has one
-        assert (s.regrasp_start_s == s.close_start_s == DEMO_DURATION_S and s.turn2 == 0.0) == (heading != 63.0)
+    for heading, s in STRATEGIES:  # only the one found with the regrasp has one; +45 has a second turn
+        assert (s.regrasp_start_s == s.close_start_s == DEMO_DURATION_S) == (heading != 63.0)
+        assert (s.turn2 == 0.0) == (heading not in (45.0, 63.0))
     regrasp = dataclasses.replace(FRONT, regrasp_start_s=3.0, regrasp_s=0.5, open_mcp=0.2, open_pip=0.4,
                                   thumb2_opp=0.3, thumb2_flex=0.6, close_start_s=4.0, close_s=0.5,
                                   close_mcp=1.5, close_pip=1.1, turn2=-0.2, turn2_start_s=4.0, turn2_s=1.0)
@@ -344,12 +345,12 @@ def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default(tmp_pat
     assert late.close_start_s == DEMO_DURATION_S
 
 
-@pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (63.0, 6)])
+@pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 6), (63.0, 6)])
 def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, least):
-    """The fifth and seventh practice rounds' claims (docs/pickup.md): played under the teleop at
-    five headings over the ±9° cell, from two initial-state noise seeds (1 %), the strategy lifts
-    the tube square to x in at least 9 (the regrasp at +63°: 6) of the 10 rollouts it was
-    searched on."""
+    """The fifth, seventh and eighth practice rounds' claims (docs/pickup.md): played under the
+    teleop at five headings over the ±9° cell, from two initial-state noise seeds (1 %), the
+    strategy lifts the tube square to x in at least 9 (at +45° and the regrasp at +63°: 6) of the
+    10 rollouts it was searched on."""
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import STRATEGIES
 

@@ -37,8 +37,8 @@ at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
 and turn the tube back while lifting; the one at 45 also cups the little finger's
 metacarpal; the one at 63 regrasps, phase 6); a heading gets the strategy practised nearest
 to it, a tube having no front (89 deg is nearer -81 than 63). All but those at -9 and 9
-were last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth and
-seventh rounds).
+were last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth,
+seventh and eighth rounds).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 

@@ -345,6 +345,76 @@ def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default(tmp_pat
     assert late.close_start_s == DEMO_DURATION_S
 
 
+def test_a_finger_gait_curls_the_fingers_one_after_another_and_is_none_by_default():
+    """`Strategy.gait_tilt` changes each finger's curl and closing targets by its `GAIT_RANK`
+    (index -1 ... little +1) and `gait_stagger_s` their starts, and nothing else moves; every
+    known strategy has none (their gloves were checked bit for bit against the operator
+    without it)."""
+    import dataclasses
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT, GAIT_RANK, STRATEGIES, ScriptedOperator
+    from adroit_msgs_py.layout import JOINT_NAMES
+
+    assert all(s.gait_tilt == s.gait_stagger_s == 0.0 for _, s in STRATEGIES)
+    gait = dataclasses.replace(FRONT, gait_tilt=0.3, gait_stagger_s=0.6, regrasp_start_s=3.0, regrasp_s=0.5,
+                               close_start_s=4.0, close_s=0.5, close_mcp=1.0, close_pip=0.8)
+    plain = dataclasses.replace(gait, gait_tilt=0.0, gait_stagger_s=0.0)
+    a, b = ScriptedOperator(0.0, strategy=plain), ScriptedOperator(0.0, strategy=gait)
+    assert GAIT_RANK["FF"] == -1.0 and GAIT_RANK["LF"] == 1.0
+    # FRONT curls from 1 s over 1.5 s to 1.2: the index finger from 0.4 s to 0.9, the middle from
+    # 0.8 s to 1.1, the ring from 1.2 s to 1.3, the little finger from 1.6 s to 1.5; the closing
+    # (from 4 s over 0.5 s to 1.0 / 0.8) likewise, the index finger's from 3.4 s
+    expected = {1.0: {"FFJ2": 0.9 * 0.6 / 1.5, "LFJ2": 0.0, "MFJ1": 1.1 * 0.2 / 1.5},
+                2.5: {"FFJ2": 0.9, "FFJ1": 0.9, "LFJ2": 1.5 * 0.9 / 1.5, "RFJ2": 1.3 * 1.3 / 1.5},
+                3.95: {"FFJ2": 0.7, "LFJ1": 0.3},
+                4.2: {"FFJ2": 0.7, "MFJ2": 0.3 * 0.2 + 0.9 * 0.8, "LFJ2": 0.3},
+                5.5: {"FFJ2": 0.7, "LFJ2": 1.3, "FFJ1": 0.5, "LFJ1": 1.1}}
+    for t, angles in expected.items():
+        for name, value in angles.items():
+            assert b.glove(t)[JOINT_NAMES.index(name)] == pytest.approx(value), (t, name)
+    fingers = [k for k, n in enumerate(JOINT_NAMES) if n[:2] in ("FF", "MF", "RF", "LF") and n[2:] in ("J2", "J1", "J0")]
+    for t in np.arange(0.0, 6.0, 0.25):
+        assert np.array_equal(np.delete(a.glove(t), fingers), np.delete(b.glove(t), fingers))
+    assert not np.array_equal(a.glove(1.0), b.glove(1.0))
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        m = practice.mutate(gait, rng, 4.0)
+        assert all(lo <= getattr(m, k) <= hi for k in ("gait_tilt", "gait_stagger_s")
+                   for lo, hi in [practice.BOUNDS[k]])
+
+
+def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
+    """``--out`` is written at every new best: a search called back with each improvement leaves
+    the last one on disk, whole, and ``--start`` reads it back."""
+    import dataclasses
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT, STRATEGIES
+
+    seen = []
+    target = practice.to_vector(dict(STRATEGIES)[-45.0])
+    best, score = practice.cma_search(lambda s: -float(np.sum((practice.to_vector(s) - target) ** 2)), FRONT,
+                                      generations=20, popsize=8, sigma=1.0, seed=1, report=lambda _: None,
+                                      keep=lambda s, v: seen.append((s, v)))
+    assert len(seen) >= 2 and seen[-1] == (best, score)
+    assert all(b > a for (_, a), (_, b) in zip(seen, seen[1:]))
+    out = tmp_path / "best.json"
+    assert practice.main(["--heading", "0", "--budget", "2", "--start", str(_strategy_file(tmp_path, FRONT)),
+                          "--out", str(out), "--seed", "4"]) == 0
+    assert practice.load_strategy(out) is not None and not (tmp_path / "best.json.tmp").exists()
+    assert dataclasses.asdict(practice.load_strategy(out)).keys() == dataclasses.asdict(FRONT).keys()
+
+
+def _strategy_file(directory, strategy):
+    import dataclasses
+    import json
+
+    path = directory / "start.json"
+    path.write_text(json.dumps({"strategy": dataclasses.asdict(strategy)}))
+    return path
+
+
 @pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 6), (63.0, 6)])
 def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, least):
     """The fifth, seventh and eighth practice rounds' claims (docs/pickup.md): played under the

@@ -67,6 +67,9 @@ DEMO_DURATION_S = 6.0
 FINGERS = ("FF", "MF", "RF", "LF")
 SPREAD_SIGN = {"FF": -1.0, "MF": -0.3, "RF": 0.3, "LF": 1.0}
 """Abduction (J3) per finger for a positive `Strategy.spread`: fingers fan out."""
+GAIT_RANK = {"FF": -1.0, "MF": -1.0 / 3.0, "RF": 1.0 / 3.0, "LF": 1.0}
+"""Each finger's place across the palm, index to little finger, for `Strategy.gait_tilt` and
+`Strategy.gait_stagger_s`."""
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,11 @@ class Strategy:
             second that grasps it (the paper's "auxiliary finger motions to reposition the
             rod"); `DEMO_DURATION_S` = none.
         turn2, turn2_start_s, turn2_s: a second change of WRJ1, rad, as `turn`; 0 = none.
+        gait_tilt, gait_stagger_s: a finger gait (some strategies): each finger's curl and
+            closing targets (J2 and J1) change by `gait_tilt` times its `GAIT_RANK` (-1 index
+            ... +1 little finger) and their starts by `gait_stagger_s` times it, so the fingers
+            close one after another, or some further than others, and roll a tube lying across
+            them about the palm normal; 0 = all four together, as the strategies before it.
     """
 
     wrist_dev: float = 0.0
@@ -133,12 +141,14 @@ class Strategy:
     turn2: float = 0.0
     turn2_start_s: float = 4.5
     turn2_s: float = 0.5
+    gait_tilt: float = 0.0
+    gait_stagger_s: float = 0.0
 
 
 REGRASP_FIELDS: tuple[str, ...] = tuple(dropwhile(lambda name: name != "regrasp_start_s",
                                                   (f.name for f in fields(Strategy))))
-"""The `Strategy` fields of the regrasp and the second turn, declared last: their defaults mean
-none, so a strategy written before them is the same strategy without them."""
+"""The `Strategy` fields of the regrasp, the second turn and the finger gait, declared last: their
+defaults mean none, so a strategy written before them is the same strategy without them."""
 
 FRONT = Strategy()
 """Tube roughly square to the knuckles: thumb first, then a full curl (found at 0 deg)."""
@@ -287,10 +297,9 @@ class ScriptedOperator:
         early = _ramp(t_s, 0.0, 1.0)
         turn = _ramp(t_s, s.turn_start_s, s.turn_s)
         reopen = _ramp(t_s, s.regrasp_start_s, s.regrasp_s)
-        close = _ramp(t_s, s.close_start_s, s.close_s)
         turn2 = _ramp(t_s, s.turn2_start_s, s.turn2_s)
 
-        def fingers(first: float, reopened: float, closed: float) -> float:
+        def fingers(first: float, reopened: float, closed: float, close: float) -> float:
             return (first * (1 - reopen) + reopened * reopen) * (1 - close) + closed * close
 
         angles = {"WRJ1": s.wrist_dev * early + s.turn * turn + s.turn2 * turn2,
@@ -299,8 +308,11 @@ class ScriptedOperator:
                   "THJ3": s.thumb_flex * thumb * (1 - reopen) + s.thumb2_flex * reopen,
                   "THJ1": s.thumb_j1 * thumb, "THJ0": s.thumb_j0 * thumb, "LFJ4": s.lf_cup * thumb}
         for f in FINGERS:
-            angles[f"{f}J2"] = fingers(s.curl_mcp * curl, s.open_mcp, s.close_mcp)
-            angles[f"{f}J1"] = fingers(s.curl_pip * curl, s.open_pip, s.close_pip)
+            tilt, stagger = s.gait_tilt * GAIT_RANK[f], s.gait_stagger_s * GAIT_RANK[f]
+            curl_f = _ramp(t_s, s.curl_start_s + stagger, s.curl_s)
+            close_f = _ramp(t_s, s.close_start_s + stagger, s.close_s)
+            angles[f"{f}J2"] = fingers((s.curl_mcp + tilt) * curl_f, s.open_mcp, s.close_mcp + tilt, close_f)
+            angles[f"{f}J1"] = fingers((s.curl_pip + tilt) * curl_f, s.open_pip, s.close_pip + tilt, close_f)
             angles[f"{f}J3"] = s.spread * SPREAD_SIGN[f] * early
         return hand_pose(**angles)
 

@@ -33,8 +33,9 @@ generations of ``--popsize`` candidates drawn around a mean with an adapted
 covariance, in units of `STEP`. Where no candidate lifts the tube the scores
 differ only a little (how far the tube was raised or turned), and the (1+1)
 search's steps seldom leave that plateau; the population ranks those small
-differences. ``--out`` writes the best strategy as JSON and ``--start`` begins a
-search from such a file, so a search can go on in stages.
+differences. ``--out`` writes the best strategy as JSON, at each new best (so a stopped
+search keeps what it found), and ``--start`` begins a search from such a file, so a search can
+go on in stages.
 
 Every `Strategy` parameter is searched, the regrasp's too (`Strategy.regrasp_start_s`
 and after it): from a strategy without one (its start at the demo's end), a step that
@@ -62,7 +63,7 @@ STEP = dict(wrist_dev=0.15, thumb_opp=0.2, thumb_flex=0.2, thumb_j1=0.15, thumb_
             lift_start_s=0.3, lift_s=0.3, turn=0.15, turn_start_s=0.3, turn_s=0.3,
             lf_cup=0.2, regrasp_start_s=0.3, regrasp_s=0.2, open_mcp=0.2, open_pip=0.2, thumb2_opp=0.2,
             thumb2_flex=0.2, close_start_s=0.3, close_s=0.2, close_mcp=0.2, close_pip=0.2, turn2=0.15,
-            turn2_start_s=0.3, turn2_s=0.2)
+            turn2_start_s=0.3, turn2_s=0.2, gait_tilt=0.15, gait_stagger_s=0.25)
 """Mutation scale of each `Strategy` parameter (rad or s)."""
 BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], thumb_flex=JOINT_LIMITS["THJ3"],
               thumb_j1=JOINT_LIMITS["THJ1"], thumb_j0=JOINT_LIMITS["THJ0"], thumb_s=(0.3, 3.0),
@@ -74,7 +75,8 @@ BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], th
               regrasp_start_s=(1.0, DEMO_DURATION_S), regrasp_s=(0.2, 1.5), open_mcp=JOINT_LIMITS["FFJ2"],
               open_pip=JOINT_LIMITS["FFJ1"], thumb2_opp=JOINT_LIMITS["THJ4"], thumb2_flex=JOINT_LIMITS["THJ3"],
               close_start_s=(1.2, DEMO_DURATION_S), close_s=(0.2, 1.5), close_mcp=JOINT_LIMITS["FFJ2"],
-              close_pip=JOINT_LIMITS["FFJ1"], turn2=(-0.7, 0.7), turn2_start_s=(2.0, 5.0), turn2_s=(0.2, 1.5))
+              close_pip=JOINT_LIMITS["FFJ1"], turn2=(-0.7, 0.7), turn2_start_s=(2.0, 5.0), turn2_s=(0.2, 1.5),
+              gait_tilt=(-0.6, 0.6), gait_stagger_s=(-1.0, 1.0))
 """Range of each parameter: joint limits for angles; the lift and the turn end by 5 s (the demo
 lasts 6 s), and the wrist's target after the turn stays within WRJ1's limits; the second closing
 starts once the fingers have reopened, and a regrasp or closing starting at the demo's end is none."""
@@ -217,13 +219,16 @@ def turned_starts(strategies, turn: float) -> list[Strategy]:
 def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float = 0.0, seeds=(0,),
              replay: bool = False, seed: int | None = None, report=print,
              turn: float | None = None, start: Strategy | None = None, method: str = "es",
-             popsize: int = 16, sigma: float = 1.0, held: bool = False) -> tuple[Strategy, float]:
+             popsize: int = 16, sigma: float = 1.0, held: bool = False,
+             keep=None) -> tuple[Strategy, float]:
     """The best strategy found for `heading_deg` and its score (> 5: it succeeds in every rollout).
 
     From `start` if given, else from the best known strategy; with `turn` (rad), the starts
     also include every known strategy turned by it (`turned_starts`). `method` "es" is the
     (1+1) search of the module docstring (`budget` candidates); "cma" is `cma_search` for
     `budget` generations of `popsize` candidates from step `sigma`. `held`: `rollout_score`'s.
+    `keep(strategy, score)`, if given, is called with each new best, so a search that is
+    stopped keeps what it found.
     """
     if method not in ("es", "cma"):
         raise ValueError(f"method: expected 'es' or 'cma', got {method!r}")
@@ -240,7 +245,7 @@ def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float
 
     best, best_score = max(((s, score(s)) for s in starts), key=lambda p: p[1])
     if method == "cma":
-        return cma_search(score, best, budget, popsize, sigma, seed, report, start_score=best_score)
+        return cma_search(score, best, budget, popsize, sigma, seed, report, start_score=best_score, keep=keep)
     report(f"start: score {best_score:.2f}")
     for n in range(1, budget + 1):
         scale = (0.5 if best_score > 5.0 else 1.0) * (2.0 if rng.random() < 0.15 else 1.0)
@@ -249,6 +254,8 @@ def practise(heading_deg: float, budget: int = 600, offsets=(0.0,), noise: float
         if value > best_score:
             best, best_score = candidate, value
             report(f"candidate {n}: score {value:.2f}")
+            if keep is not None:
+                keep(best, best_score)
         if best_score > 5.5 and n > budget // 2:
             break
     return best, best_score
@@ -265,14 +272,15 @@ def from_vector(z: np.ndarray) -> Strategy:
 
 
 def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigma: float = 1.0,
-               seed: int = 0, report=print, start_score: float | None = None) -> tuple[Strategy, float]:
+               seed: int = 0, report=print, start_score: float | None = None,
+               keep=None) -> tuple[Strategy, float]:
     """Maximise `score(strategy)` by CMA-ES (Hansen's (mu/mu_w, lambda) form with rank-one and
     rank-mu updates and step-size control) from `start`, in `STEP` units with initial step
     `sigma`; candidates are repaired into `BOUNDS` (`from_vector`) and the repaired point is
     what the update sees. Where no candidate lifts the tube the (1+1) search's small steps
     rarely leave the plateau; a population ranks the small differences in lift and alignment
     and adapts its spread. `start_score`: the start's score if already known (else it is scored).
-    Returns the best strategy evaluated and its score."""
+    `keep(strategy, score)`, if given, is called with each new best. Returns the best strategy evaluated and its score."""
     rng = np.random.default_rng(seed)
     n = len(STEP)
     mu = popsize // 2
@@ -298,6 +306,8 @@ def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigm
         order = np.argsort(-scores)
         if scores[order[0]] > best_score:
             best, best_score = candidates[order[0]], float(scores[order[0]])
+            if keep is not None:
+                keep(best, best_score)
         y = (np.array(points)[order[:mu]] - mean) / sigma
         step = w @ y
         mean = mean + sigma * step
@@ -334,19 +344,28 @@ def main(argv: list[str] | None = None) -> int:
                         help="start from the strategy in this JSON file (as --out writes it)")
     parser.add_argument("--held", action="store_true",
                         help="count the alignment only as far as the tube is held up (rollout_score)")
-    parser.add_argument("--out", type=Path, default=None, help="write the best strategy and its score as JSON")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="write the best strategy and its score as JSON, at each new best")
     args = parser.parse_args(argv)
     start = None
     if args.start is not None:
         start = load_strategy(args.start)
+
+    def write(strategy: Strategy, score: float) -> None:
+        """The best so far to ``--out`` (atomically: a stopped search leaves a whole file)."""
+        tmp = args.out.with_name(args.out.name + ".tmp")
+        tmp.write_text(json.dumps({"heading_deg": args.heading, "score": score,
+                                   "strategy": dataclasses.asdict(strategy)}, indent=1) + "\n")
+        tmp.replace(args.out)
+
+    keep = write if args.out is not None else None
     strategy, score = practise(args.heading, args.budget, tuple(args.offsets), args.noise, tuple(args.seeds),
                                args.replay, args.seed, turn=args.turn, start=start, method=args.method,
-                               popsize=args.popsize, sigma=args.sigma, held=args.held)
+                               popsize=args.popsize, sigma=args.sigma, held=args.held, keep=keep)
     print(f"heading {args.heading:g} deg: score {score:.2f} ({'succeeds' if score > 5 else 'fails'})")
     print(repr(strategy))
-    if args.out is not None:
-        args.out.write_text(json.dumps({"heading_deg": args.heading, "score": score,
-                                        "strategy": dataclasses.asdict(strategy)}, indent=1) + "\n")
+    if keep is not None:
+        keep(strategy, score)
     return 0
 
 

@@ -33,12 +33,13 @@ The strategy, in phases (times in s, see `Strategy`):
 Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
 (found at 0 deg), `TURNED` (later curling, the wrist turned to its limit; found
 at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
--27, -9, 9, 27, 45 and 63 deg (those at -81, -63 and -45 grasp with the wrist turned clockwise
+-27, -9, 9, 27, 45, 63 and 81 deg (those at -81, -63 and -45 grasp with the wrist turned clockwise
 and turn the tube back while lifting; the one at 45 also cups the little finger's
-metacarpal; the one at 63 regrasps, phase 6); a heading gets the strategy practised nearest
-to it, a tube having no front (89 deg is nearer -81 than 63). All but those at -9 and 9
-were last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth,
-seventh and eighth rounds).
+metacarpal; those at 63 and 81 regrasp, phase 6, and the one at 81 curls its fingers in a
+gait, `Strategy.gait_stagger_s`); a heading gets the strategy practised nearest to it, a tube
+having no front (89 deg is 8 deg from 81 and 10 from -81). All but those at -9 and 9 were last searched
+for robustness over their whole +-9 deg cell (docs/pickup.md, fifth, seventh, eighth and ninth
+rounds).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 
@@ -225,14 +226,25 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         close_start_s=4.440551978133436, close_s=0.5286842038179009, close_mcp=1.0949689448798194,
         close_pip=0.6574865898339806, turn2=-0.3808888809775326, turn2_start_s=4.358745199407875,
         turn2_s=0.6649514176433584)),
+    (81.0, Strategy(
+        wrist_dev=-0.524, thumb_opp=-1.047, thumb_flex=1.309, thumb_j1=0.2946176688533262,
+        thumb_j0=-1.388253990102795, thumb_s=0.3, curl_mcp=0.5886412230660648, curl_pip=0.5283850308114195,
+        curl_start_s=0.0, curl_s=2.1614098171423475, wrist_flex=0.611, spread=-0.3,
+        lift=-0.6031555713682396, lift_start_s=4.0, lift_s=1.0, turn=0.0, turn_start_s=2.0, turn_s=0.3,
+        lf_cup=0.3948218792734282, regrasp_start_s=2.355800264520275, regrasp_s=1.3627258868824195,
+        open_mcp=0.6776864310960296, open_pip=0.21097397909463322, thumb2_opp=0.3831231703165762,
+        thumb2_flex=0.0, close_start_s=4.760512260946675, close_s=1.337094725813433,
+        close_mcp=0.7220123720435985, close_pip=0.8463355628330148, turn2=-0.6955288746978219,
+        turn2_start_s=4.241785747922552, turn2_s=0.610885148811009, gait_tilt=-0.10566745690501991,
+        gait_stagger_s=0.43867025361248363)),
 )
 """Strategies practised at other headings (deg), found by `adroit_learner_node.demo.practice`
 (a (1+1) evolution search over the `Strategy` parameters against the MuJoCo driver): first
 at the exact heading, then for robustness at nearby headings, then scoring the open-loop
 replay of the demonstration with initial-state noise, and last under the teleop at five
 headings over the cell with initial-state noise (docs/pickup.md); the one at 63 deg by CMA-ES
-first (``--method cma --held``). The values are kept to full precision: contact makes the
-outcome sensitive to the last digits."""
+first (``--method cma --held``), the one at 81 deg by the (1+1) search with ``--held``. The
+values are kept to full precision: contact makes the outcome sensitive to the last digits."""
 STRATEGIES: tuple[tuple[float, Strategy], ...] = tuple(sorted(((0.0, FRONT), (15.0, TURNED)) + PRACTISED))
 """(heading in deg a strategy was practised at, strategy), by heading."""
 

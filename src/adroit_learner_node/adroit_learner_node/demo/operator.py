@@ -37,9 +37,9 @@ at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
 and turn the tube back while lifting; the one at 45 also cups the little finger's
 metacarpal; those at 63 and 81 regrasp, phase 6, and the one at 81 curls its fingers in a
 gait, `Strategy.gait_stagger_s`); a heading gets the strategy practised nearest to it, a tube
-having no front (89 deg is 8 deg from 81 and 10 from -81). All but those at -9 and 9 were last searched
-for robustness over their whole +-9 deg cell (docs/pickup.md, fifth, seventh, eighth and ninth
-rounds).
+having no front (89 deg is 8 deg from 81 and 10 from -81). All but those at -9 and 9 were
+last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth, seventh,
+eighth and ninth rounds).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 

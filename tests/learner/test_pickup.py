@@ -395,6 +395,7 @@ def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
     """``--out`` is written at every new best: a search called back with each improvement leaves
     the last one on disk, whole, and ``--start`` reads it back."""
     import dataclasses
+    import json
 
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import FRONT, STRATEGIES
@@ -406,20 +407,13 @@ def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
                                       keep=lambda s, v: seen.append((s, v)))
     assert len(seen) >= 2 and seen[-1] == (best, score)
     assert all(b > a for (_, a), (_, b) in zip(seen, seen[1:]))
-    out = tmp_path / "best.json"
-    assert practice.main(["--heading", "0", "--budget", "2", "--start", str(_strategy_file(tmp_path, FRONT)),
+    start, out = tmp_path / "start.json", tmp_path / "best.json"
+    start.write_text(json.dumps({"strategy": dataclasses.asdict(FRONT)}))
+    assert practice.main(["--heading", "0", "--budget", "2", "--start", str(start),
                           "--out", str(out), "--seed", "4"]) == 0
-    assert practice.load_strategy(out) is not None and not (tmp_path / "best.json.tmp").exists()
-    assert dataclasses.asdict(practice.load_strategy(out)).keys() == dataclasses.asdict(FRONT).keys()
-
-
-def _strategy_file(directory, strategy):
-    import dataclasses
-    import json
-
-    path = directory / "start.json"
-    path.write_text(json.dumps({"strategy": dataclasses.asdict(strategy)}))
-    return path
+    record = json.loads(out.read_text())
+    assert not (tmp_path / "best.json.tmp").exists()
+    assert record["score"] == pytest.approx(practice.Rehearsal().score(practice.load_strategy(out), 0.0))
 
 
 @pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 6), (63.0, 6), (81.0, 4)])

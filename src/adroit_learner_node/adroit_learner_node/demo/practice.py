@@ -280,7 +280,8 @@ def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigm
     what the update sees. Where no candidate lifts the tube the (1+1) search's small steps
     rarely leave the plateau; a population ranks the small differences in lift and alignment
     and adapts its spread. `start_score`: the start's score if already known (else it is scored).
-    `keep(strategy, score)`, if given, is called with each new best. Returns the best strategy evaluated and its score."""
+    `keep(strategy, score)`, if given, is called with each new best. Returns the best strategy
+    evaluated and its score."""
     rng = np.random.default_rng(seed)
     n = len(STEP)
     mu = popsize // 2

@@ -71,9 +71,9 @@ def test_every_strategy_lifts_the_tube_at_the_heading_it_was_practised_at():
         yaw = math.radians(heading)
         outcome = pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=strategy)).x, LAY)
         assert outcome.success == (heading != 81.0), (heading, outcome)
-    yaw = math.radians(75.0)
-    assert pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=dict(STRATEGIES)[81.0])).x, LAY).success
     by_heading = dict(STRATEGIES)
+    yaw = math.radians(75.0)
+    assert pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=by_heading[81.0])).x, LAY).success
     assert strategy_for(math.radians(-50.0)) is by_heading[-45.0]
     assert strategy_for(math.radians(6.0)) is by_heading[9.0]
     # A tube has no front: near +-90 deg the nearest strategy may lie across the end of the range.

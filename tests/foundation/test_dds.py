@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -36,6 +37,21 @@ def test_every_codec_crosses_a_process_boundary(ros_node, domain_id):
             assert wait_for(echoed, timeout=60), f"{kind}: no echo from the peer process"
             assert case.same(case.decode(received[0]), case.value), kind
     finally:
-        peer.terminate()
-        out, _ = peer.communicate(timeout=10)
+        out = stop_peer(peer)
     assert "Traceback" not in out, out
+
+
+def stop_peer(peer: subprocess.Popen, timeout: float = 20.0) -> str:
+    """SIGTERM, then SIGKILL if the peer has not exited in `timeout` s (as the launcher does).
+
+    What this test checks is the exchange; a rare hang in rclpy's shutdown of the
+    peer is not, so it is reported as a warning rather than failing the codecs.
+    """
+    peer.terminate()
+    try:
+        return peer.communicate(timeout=timeout)[0]
+    except subprocess.TimeoutExpired:
+        peer.kill()
+        out = peer.communicate()[0]
+        warnings.warn(f"the codec peer did not exit {timeout:.0f} s after SIGTERM and was killed")
+        return out

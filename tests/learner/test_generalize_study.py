@@ -158,6 +158,27 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
     obs = {"tactile": data["tactile"][0][5]}
     assert not np.array_equal(controller.mean(5, x, obs), controller.mean(25, x, obs))
 
+    # A strategy measured as the study measures it (practice --cell): for the practised strategy
+    # the demonstration and the teleop law's cell trials are the study's own; another strategy
+    # demonstrates differently; a directory that holds a measurement is refused.
+    from adroit_learner_node.demo.operator import FRONT, TURNED, strategy_for
+    from adroit_learner_node.generalize.study import measure_cell
+
+    own = measure_cell(replace(settings, out=tmp_path / "cell"), 1)
+    key = ("yaw_deg", "seed", "success", "cost", "end_heights_m")
+    assert json.loads(json.dumps([[r[k] for k in key] for r in own.rows["fig12c_start"]])) == [
+        [r[k] for k in key] for r in Study(settings).results("fig12c_start", "c01")]
+    assert own.demo_success == pickup.evaluate(load_demo_npz(out / "conditions" / "c01" / "demo.npz").x, LAY).success
+    assert sum(b for _, b in own.by_part("fig12c_start")) == settings.trials
+    other = TURNED if strategy_for(math.radians(Study(settings).angles[1])) != TURNED else FRONT
+    measure_cell(replace(settings, out=tmp_path / "other"), 1, other)
+    assert not np.array_equal(load_demo_npz(tmp_path / "other" / "conditions" / "c01" / "demo.npz").glove,
+                              load_demo_npz(out / "conditions" / "c01" / "demo.npz").glove)
+    with pytest.raises(FileExistsError, match="already holds a measurement"):
+        measure_cell(replace(settings, out=tmp_path / "cell"), 1)
+    with pytest.raises(ValueError, match=r"conditions 0\.\.1"):
+        measure_cell(replace(settings, out=tmp_path / "none"), 2)
+
     with pytest.raises(FileExistsError):
         Study(settings).prepare()
     with pytest.raises(ValueError, match="other settings"):

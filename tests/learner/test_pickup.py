@@ -183,6 +183,24 @@ def test_practice_plays_a_strategy_as_the_demonstration_does_and_keeps_the_bette
     assert all(lo <= getattr(strategy, k) <= hi for k, (lo, hi) in practice.BOUNDS.items())
 
 
+def test_practice_cell_measures_a_strategy_at_a_study_condition_and_refuses_any_other_heading(tmp_path, capsys):
+    import json
+
+    from adroit_learner_node.demo import practice
+
+    with pytest.raises(SystemExit, match=r"--heading 80: .*-81, -63, .* 81 deg"):
+        practice.main(["--heading", "80", "--cell", str(tmp_path / "no")])
+    assert not (tmp_path / "no").exists()
+    assert practice.main(["--heading", "-9", "--cell", str(tmp_path / "cell"), "--trials", "3"]) == 0
+    record = json.loads((tmp_path / "cell" / "cell.json").read_text())
+    start = record["groups"]["fig12c_start"]
+    assert record["condition"] == 4 and record["strategy"] is None and start["trials"] == 3
+    assert sum(b for _, b in start["by_part"]) == 3 and sum(a for a, _ in start["by_part"]) == round(3 * start["success"])
+    assert "condition c04 at -9 deg (cell -18 to 0 deg, study seed 0)" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="already holds a measurement"):
+        practice.main(["--heading", "-9", "--cell", str(tmp_path / "cell"), "--trials", "3"])
+
+
 def test_cma_search_finds_the_optimum_of_a_known_quadratic_within_the_bounds():
     """CMA-ES in `STEP` units: on score = -|z - z*|^2 with z* an interior strategy it gets within
     0.05 STEP of z* from `FRONT`; the coordinates round-trip for in-bounds strategies; a repaired

@@ -37,6 +37,14 @@ differences. ``--out`` writes the best strategy as JSON, at each new best (so a 
 search keeps what it found), and ``--start`` begins a search from such a file, so a search can
 go on in stages.
 
+With ``--cell DIR`` it searches nothing: it measures a strategy (``--start``, else the practised
+one the operator plays) as the generalisation study would, at the study condition of
+``--heading`` (`generalize.study.measure_cell`: the demonstration, its teleop law over the
+condition's cell trials of study seed ``--study-seed``, 100 as the study's default or ``--trials``, and with ``--learn`` the local
+policy learned from it), printing the success by sixth of the cell and writing ``DIR/cell.json``.
+That is what decides whether a strategy is kept: the search's rollouts are a few headings, the
+cell is where the study uses the strategy.
+
 Every `Strategy` parameter is searched, the regrasp's too (`Strategy.regrasp_start_s`
 and after it): from a strategy without one (its start at the demo's end), a step that
 moves the start earlier adds one.
@@ -347,10 +355,19 @@ def main(argv: list[str] | None = None) -> int:
                         help="count the alignment only as far as the tube is held up (rollout_score)")
     parser.add_argument("--out", type=Path, default=None,
                         help="write the best strategy and its score as JSON, at each new best")
+    parser.add_argument("--cell", type=Path, default=None, metavar="DIR",
+                        help="search nothing: measure the strategy in the study's cell of --heading, in DIR")
+    parser.add_argument("--learn", action="store_true", help="--cell: also learn and measure the local policy")
+    parser.add_argument("--study-seed", type=int, default=0, help="--cell: the study's seed (default %(default)s)")
+    parser.add_argument("--trials", type=int, default=100,
+                        help="--cell: trials in the cell, as the study's --trials (default %(default)s)")
+    parser.add_argument("--workers", type=int, default=1, help="--cell: trial processes (default %(default)s)")
     args = parser.parse_args(argv)
     start = None
     if args.start is not None:
         start = load_strategy(args.start)
+    if args.cell is not None:
+        return measure(args.heading, start, args.cell, args.study_seed, args.learn, args.trials, args.workers)
 
     def write(strategy: Strategy, score: float) -> None:
         """The best so far to ``--out`` (atomically: a stopped search leaves a whole file)."""
@@ -367,6 +384,44 @@ def main(argv: list[str] | None = None) -> int:
     print(repr(strategy))
     if keep is not None:
         keep(strategy, score)
+    return 0
+
+
+def measure(heading_deg: float, strategy: Strategy | None, out: Path, study_seed: int = 0, learn: bool = False,
+            trials: int = 100, workers: int = 1) -> int:
+    """``--cell``: `measure_cell` at the default study's condition of `heading_deg`; prints and writes cell.json."""
+    from adroit_learner_node.generalize import study as st
+    from adroit_learner_node.generalize import trials as tr
+
+    try:
+        settings = st.StudySettings(out=out, seed=study_seed, trials=trials, workers=workers)
+    except ValueError as exc:
+        raise SystemExit(f"--cell: {exc}") from exc
+    angles = st.Study(settings).angles
+    found = [i for i, a in enumerate(angles) if math.isclose(a, heading_deg, abs_tol=1e-6)]
+    if not found:
+        raise SystemExit(f"--heading {heading_deg:g}: --cell measures a condition of the study, whose headings are "
+                         + ", ".join(f"{a:g}" for a in angles) + " deg")
+    i = found[0]
+    try:
+        with tr.TrialPool(workers) as pool:
+            cell = st.measure_cell(settings, i, strategy, pool, learn)
+    except FileExistsError as exc:
+        raise SystemExit(f"--cell: {exc}") from exc
+    lo = cell.heading_deg - cell.half_cell_deg
+    print(f"condition c{i:02d} at {cell.heading_deg:g} deg (cell {lo:g} to {cell.heading_deg + cell.half_cell_deg:g} "
+          f"deg, study seed {study_seed}): its demonstration {'succeeds' if cell.demo_success else 'fails'}")
+    record = {"heading_deg": cell.heading_deg, "condition": i, "study_seed": study_seed,
+              "strategy": None if strategy is None else dataclasses.asdict(strategy),
+              "demo_success": cell.demo_success, "groups": {}}
+    for group, label in (("fig12c_start", "teleop law (figure 12c)"), ("fig12b_local", "local policy (figure 12b)")):
+        if group in cell.rows:
+            parts = cell.by_part(group)
+            record["groups"][group] = {"success": cell.success(group), "trials": len(cell.rows[group]),
+                                       "by_part": parts}
+            print(f"{label}: {100 * cell.success(group):.0f} % of {len(cell.rows[group])} trials; by sixth of "
+                  f"the cell from {lo:g} deg: " + " ".join(f"{a}/{b}" for a, b in parts))
+    (Path(out) / "cell.json").write_text(json.dumps(record, indent=1) + "\n")
     return 0
 
 

@@ -35,6 +35,7 @@ import math
 import os
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
@@ -355,6 +356,10 @@ def load_samples(path: Path) -> list:
 # -- the study ------------------------------------------------------------------------------------
 
 
+CELL_POLICIES = {"fig12a_demo": "replay.npz", "fig12b_local": "local.npz", "fig12c_start": "start.npz"}
+"""The policy file each evaluation group of a condition's own cell (figure 12) evaluates."""
+
+
 @dataclass(frozen=True)
 class Evaluation:
     """Trials of one policy, written to ``evals/<group>/<label>.jsonl``."""
@@ -651,15 +656,8 @@ class Study:
     def first_evaluations(self) -> list[Evaluation]:
         """Figures 12a, 12b (and the learner's start beside it), 14, 15, 17-20 and the cross-validation
         cells at named conditions."""
-        s, evs = self.s, []
-        for i in range(s.conditions):
-            near = self.neighbourhood(i)
-            evs.append(Evaluation("fig12a_demo", f"c{i:02d}", self.specs(self.path(i, "replay.npz"), near,
-                                                                         self.seed0(10 + i), s.init_noise, i)))
-            evs.append(Evaluation("fig12b_local", f"c{i:02d}", self.specs(self.path(i, "local.npz"), near,
-                                                                          self.seed0(10 + i), s.init_noise, i)))
-            evs.append(Evaluation("fig12c_start", f"c{i:02d}", self.specs(self.path(i, "start.npz"), near,
-                                                                          self.seed0(10 + i), s.init_noise, i)))
+        s = self.s
+        evs = [self.cell_evaluation(group, i) for i in range(s.conditions) for group in CELL_POLICIES]
         for i in range(s.conditions):
             evs.append(Evaluation("fig14_local_range", f"c{i:02d}", self.specs(
                 self.path(i, "local.npz"), self.random_angles, self.seed0(0), s.init_noise, i)))
@@ -671,6 +669,12 @@ class Study:
                 evs.append(Evaluation("cross_validation", f"{label}@c{j:02d}", self.specs(
                     policy, [self.angles[j]] * s.cell_trials, self.seed0(200 + j), s.init_noise, j)))
         return evs
+
+    def cell_evaluation(self, group: str, i: int) -> Evaluation:
+        """Condition i's policy of `group` (`CELL_POLICIES`) in its own cell: the same headings and seeds
+        for the demonstration's replay, the local policy and its start."""
+        return Evaluation(group, f"c{i:02d}", self.specs(self.path(i, CELL_POLICIES[group]), self.neighbourhood(i),
+                                                         self.seed0(10 + i), self.s.init_noise, i))
 
     def cv_rows(self) -> list[tuple[str, Path]]:
         """(label, policy) rows of the cross-validation table: every local policy, nearest neighbour, blind network."""
@@ -721,6 +725,73 @@ class Study:
         path = self.eval_path(ev)
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_text(path, "".join(json.dumps({"label": ev.label, **r}) + "\n" for r in rows))
+
+
+# -- one condition's demonstration, measured as the study measures it -------------------------------
+
+
+@dataclass(frozen=True)
+class CellMeasure:
+    """A demonstration's results in its condition's cell (`measure_cell`).
+
+    Attributes:
+        heading_deg, half_cell_deg: the condition's heading and the cell's half-width, deg.
+        demo_success: whether the demonstration itself picks the tube up (the success rule).
+        rows: the trial rows of each evaluation group (figure 12c's, and 12b's if learned).
+    """
+
+    heading_deg: float
+    half_cell_deg: float
+    demo_success: bool
+    rows: dict[str, list[dict]]
+
+    def success(self, group: str) -> float:
+        return float(np.mean([r["success"] for r in self.rows[group]]))
+
+    def by_part(self, group: str, parts: int = 6) -> list[tuple[int, int]]:
+        """(successes, trials) in each of `parts` equal parts of the cell, from its lowest heading up."""
+        lo, width = self.heading_deg - self.half_cell_deg, 2 * self.half_cell_deg / parts
+        counts = [[0, 0] for _ in range(parts)]
+        for r in self.rows[group]:
+            part = counts[min(parts - 1, max(0, int((r["yaw_deg"] - lo) // width)))]
+            part[0] += int(r["success"])
+            part[1] += 1
+        return [(a, b) for a, b in counts]
+
+
+def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialPool | None = None,
+                 learn: bool = False) -> CellMeasure:
+    """Condition i demonstrated by `strategy` (an operator `Strategy`; None: the practised one that
+    the study's operator plays), measured in its cell exactly as the study measures it.
+
+    In `settings.out`, a directory of its own, the demonstration is recorded, its teleop law
+    written down (`start_job`) and, with `learn`, the local policy learned from it (`learn_job`);
+    each is evaluated on condition i's cell trials (`Study.cell_evaluation`: figure 12c's, and
+    12b's). So whether a strategy found by practice would raise the study's cell can be known
+    in about 20 s per 100 trials on one core, without a study: for the practised strategy the
+    rows are the study's own. Refuses a directory that already holds a measurement of condition i.
+    """
+    from adroit_learner_node import pickup
+    from adroit_learner_node.demo.operator import ScriptedOperator, demonstrate
+
+    study = Study(settings)
+    if not 0 <= i < settings.conditions:
+        raise ValueError(f"condition {i}: the study has conditions 0..{settings.conditions - 1}")
+    if study.path(i, "demo.npz").exists():
+        raise FileExistsError(f"{study.cdir(i)} already holds a measurement; choose another directory")
+    study.cdir(i).mkdir(parents=True)
+    yaw = math.radians(study.angles[i])
+    demo = demonstrate(yaw, None if strategy is None else ScriptedOperator(yaw, strategy))
+    tr.save_demo(study.path(i, "demo.npz"), demo)
+    job = study.learning_jobs()[i]
+    start_job(job)
+    groups = ["fig12c_start"]
+    if learn:
+        learn_job(job)
+        groups.append("fig12b_local")
+    with tr.TrialPool(1) if pool is None else nullcontext(pool) as trials:
+        rows = {g: trials.map(tr.run_trial, study.cell_evaluation(g, i).specs) for g in groups}
+    return CellMeasure(study.angles[i], study.half_cell, bool(pickup.evaluate(demo.x, HAND_OBJECT).success), rows)
 
 
 def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:

@@ -53,7 +53,7 @@ def reduced(tmp_path, **changes) -> StudySettings:
     return replace(base, **changes)
 
 
-def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
+def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
     settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2, nn_ensemble=1, kl_step=0.2,
                        over_budget="nearest")
     summary = Study(settings).run()
@@ -181,8 +181,15 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path):
 
     with pytest.raises(FileExistsError):
         Study(settings).prepare()
-    with pytest.raises(ValueError, match="other settings"):
+    with pytest.raises(ValueError, match=r"other settings \(trials\)"):
         Study(replace(settings, trials=3, resume=True)).prepare()
+    # Nor does it continue a study whose demonstrations another operator played.
+    from adroit_learner_node.demo import operator
+
+    with monkeypatch.context() as m:
+        m.setattr(operator, "STRATEGIES", operator.STRATEGIES[1:])
+        with pytest.raises(ValueError, match=r"other settings \(operator\)"):
+            Study(replace(settings, resume=True)).prepare()
     stamp = (out / "policies" / "nn_full.npz").stat().st_mtime_ns
     (out / "evals" / "caveat" / "best_local.jsonl").unlink()  # an interrupted evaluation
     again = Study(replace(settings, resume=True)).run()

@@ -204,10 +204,22 @@ class StudySettings:
         return self.cv_trials or max(2, self.trials // 5)
 
     def identity(self) -> dict:
-        """The settings that the artefacts depend on, as JSON."""
+        """The settings that the artefacts depend on, as JSON, and the operator's strategies' digest."""
         d = {k: v for k, v in asdict(self).items() if k not in ("out", "workers", "resume")}
         d["networks"] = [asdict(n) for n in self.networks]
+        d["operator"] = operator_digest()
         return d
+
+
+def operator_digest() -> str:
+    """A digest of the scripted operator's strategies and demonstration length: every
+    demonstration, and so everything after it, depends on them, and ``--resume`` must not mix
+    the artefacts of two operators."""
+    import hashlib
+
+    from adroit_learner_node.demo import operator
+
+    return hashlib.sha256(repr((operator.DEMO_DURATION_S, operator.STRATEGIES)).encode()).hexdigest()[:16]
 
 
 def condition_angles(n: int, span_deg: float) -> list[float]:
@@ -440,8 +452,11 @@ class Study:
         if info.exists():
             if not self.s.resume:
                 raise FileExistsError(f"{self.out} already holds a study; pass --resume or choose another --out")
-            if json.loads(info.read_text()) != self.s.identity():
-                raise ValueError(f"{info}: the study there was run with other settings; choose another --out")
+            before, now = json.loads(info.read_text()), self.s.identity()
+            if before != now:
+                differ = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+                raise ValueError(f"{info}: the study there was run with other settings ({', '.join(differ)}); "
+                                 "choose another --out")
         for d in ["policies", "evals", "figures", "tables", "networks"]:
             (self.out / d).mkdir(parents=True, exist_ok=True)
         for i in range(self.s.conditions):

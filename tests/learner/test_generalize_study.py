@@ -164,10 +164,11 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
     from adroit_learner_node.demo.operator import FRONT, TURNED, strategy_for
     from adroit_learner_node.generalize.study import measure_cell
 
-    own = measure_cell(replace(settings, out=tmp_path / "cell"), 1)
+    own = measure_cell(replace(settings, out=tmp_path / "cell"), 1, learn=True)
     key = ("yaw_deg", "seed", "success", "cost", "end_heights_m")
-    assert json.loads(json.dumps([[r[k] for k in key] for r in own.rows["fig12c_start"]])) == [
-        [r[k] for k in key] for r in Study(settings).results("fig12c_start", "c01")]
+    for group in ("fig12c_start", "fig12b_local"):
+        assert json.loads(json.dumps([[r[k] for k in key] for r in own.rows[group]])) == [
+            [r[k] for k in key] for r in Study(settings).results(group, "c01")], group
     assert own.demo_success == pickup.evaluate(load_demo_npz(out / "conditions" / "c01" / "demo.npz").x, LAY).success
     assert sum(b for _, b in own.by_part("fig12c_start")) == settings.trials
     other = TURNED if strategy_for(math.radians(Study(settings).angles[1])) != TURNED else FRONT

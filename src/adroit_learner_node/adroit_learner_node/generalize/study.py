@@ -794,7 +794,7 @@ def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialP
         raise ValueError(f"condition {i}: the study has conditions 0..{settings.conditions - 1}")
     if study.path(i, "demo.npz").exists():
         raise FileExistsError(f"{study.cdir(i)} already holds a measurement; choose another directory")
-    study.cdir(i).mkdir(parents=True)
+    study.cdir(i).mkdir(parents=True, exist_ok=True)
     yaw = math.radians(study.angles[i])
     demo = demonstrate(yaw, None if strategy is None else ScriptedOperator(yaw, strategy))
     tr.save_demo(study.path(i, "demo.npz"), demo)

@@ -6,6 +6,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -449,3 +450,20 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
                for offset in (-8.0, -4.0, 0.0, 4.0, 8.0) for seed in (1, 2)]
     successes = sum(r is not None and r[0].success for r in results)
     assert successes >= least, (heading, successes)
+
+
+def test_the_eleventh_rounds_strategy_at_45_deg_grasps_4_deg_higher_than_the_kept_one():
+    """docs/strategies/plus45_round11.json (docs/pickup.md, the eleventh round; not in `PRACTISED`):
+    under the teleop, from initial-state noise seeds 1 and 2, it succeeds at 45° and 49°, where
+    the kept +45° strategy succeeds at 45° and fails at 49°."""
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import STRATEGIES
+
+    found = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus45_round11.json")
+    kept, rehearsal = dict(STRATEGIES)[45.0], practice.Rehearsal()
+
+    def successes(strategy, heading):
+        return sum(rehearsal.play(strategy, heading, seed, 0.01)[0].success for seed in (1, 2))
+
+    assert successes(found, 45.0) == successes(kept, 45.0) == 2
+    assert successes(found, 49.0) == 2 and successes(kept, 49.0) == 0

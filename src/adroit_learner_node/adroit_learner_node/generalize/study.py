@@ -45,6 +45,7 @@ from adroit_msgs_py.layout import HAND_OBJECT
 from adroit_msgs_py.policy_payloads import SELECTOR_FULL_STATE, SELECTOR_PROPRIO, SELECTOR_PROPRIO_TOUCH, with_time
 from adroit_learner_node.algorithm.config import OVER_BUDGET, TrajOptConfig
 from adroit_learner_node.generalize import trials as tr
+from adroit_learner_node.generalize.figures import rate
 
 
 @dataclass(frozen=True)
@@ -597,8 +598,7 @@ class Study:
         """Keep each network's most successful training (ties: the lowest seed) as policies/<name>.npz."""
         self.run_evaluations(self.selection_evaluations(), pool, progress)
         for n in self.s.networks:
-            rates = [float(np.mean([r["success"] for r in self.results("selection", f"{n.name}_seed{j}")]))
-                     for j in range(self.s.nn_seeds)]
+            rates = [rate(self.results("selection", f"{n.name}_seed{j}")) for j in range(self.s.nn_seeds)]
             best = choose_candidate(rates)
             policy, report = self.candidate(n.name, best)
             record = {**json.loads(report.read_text()), "selection_success": rates, "selected": best,
@@ -710,8 +710,7 @@ class Study:
 
     def best_local(self) -> int:
         """The local policy with the highest success over the whole range (figure 14)."""
-        rates = [np.mean([r["success"] for r in self.results("fig14_local_range", f"c{i:02d}")])
-                 for i in range(self.s.conditions)]
+        rates = [rate(self.results("fig14_local_range", f"c{i:02d}")) for i in range(self.s.conditions)]
         return int(np.argmax(rates))
 
     def results(self, group: str, label: str) -> list[dict]:
@@ -761,7 +760,7 @@ class CellMeasure:
     rows: dict[str, list[dict]]
 
     def success(self, group: str) -> float:
-        return float(np.mean([r["success"] for r in self.rows[group]]))
+        return rate(self.rows[group])
 
     def by_part(self, group: str, parts: int = 6) -> list[tuple[int, int]]:
         """(successes, trials) in each of `parts` equal parts of the cell, from its lowest heading up."""

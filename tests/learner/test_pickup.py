@@ -340,8 +340,10 @@ def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default(tmp_pat
     from adroit_learner_node.demo.operator import DEMO_DURATION_S, FRONT, STRATEGIES, ScriptedOperator
     from adroit_msgs_py.layout import JOINT_NAMES
 
-    for heading, s in STRATEGIES:  # only those found with the regrasp have one; +45 has a second turn
-        assert (s.regrasp_start_s == s.close_start_s == DEMO_DURATION_S) == (heading not in (63.0, 81.0))
+    for heading, s in STRATEGIES:  # only those found with the regrasp have one (+45's reopening, at
+        # 5.83 s, is cut short by the demonstration's end before any second closing); +45 has a second turn
+        assert (s.regrasp_start_s == DEMO_DURATION_S) == (heading not in (45.0, 63.0, 81.0))
+        assert (s.close_start_s == DEMO_DURATION_S) == (heading not in (63.0, 81.0))
         assert (s.turn2 == 0.0) == (heading not in (45.0, 63.0, 81.0))
     regrasp = dataclasses.replace(FRONT, regrasp_start_s=3.0, regrasp_s=0.5, open_mcp=0.2, open_pip=0.4,
                                   thumb2_opp=0.3, thumb2_flex=0.6, close_start_s=4.0, close_s=0.5,
@@ -374,14 +376,14 @@ def test_a_finger_gait_curls_the_fingers_one_after_another_and_is_none_by_defaul
     """`Strategy.gait_tilt` changes each finger's curl and closing targets by its `GAIT_RANK`
     (index -1 ... little +1) and `gait_stagger_s` their starts, and nothing else moves; every
     strategy found before it has none (their gloves were checked bit for bit against the
-    operator without it), the one at +81° has one."""
+    operator without it); those at +45° and +81° have one."""
     import dataclasses
 
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import FRONT, GAIT_RANK, STRATEGIES, ScriptedOperator
     from adroit_msgs_py.layout import JOINT_NAMES
 
-    assert all((s.gait_tilt == s.gait_stagger_s == 0.0) == (h != 81.0) for h, s in STRATEGIES)
+    assert all((s.gait_tilt == s.gait_stagger_s == 0.0) == (h not in (45.0, 81.0)) for h, s in STRATEGIES)
     gait = dataclasses.replace(FRONT, gait_tilt=0.3, gait_stagger_s=0.6, regrasp_start_s=3.0, regrasp_s=0.5,
                                close_start_s=4.0, close_s=0.5, close_mcp=1.0, close_pip=0.8)
     plain = dataclasses.replace(gait, gait_tilt=0.0, gait_stagger_s=0.0)
@@ -452,18 +454,19 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
     assert successes >= least, (heading, successes)
 
 
-def test_the_eleventh_rounds_strategy_at_45_deg_grasps_4_deg_higher_than_the_kept_one():
-    """docs/strategies/plus45_round11.json (docs/pickup.md, the eleventh round; not in `PRACTISED`):
-    under the teleop, from initial-state noise seeds 1 and 2, it succeeds at 45° and 49°, where
-    the kept +45° strategy succeeds at 45° and fails at 49°."""
+def test_the_practised_45_deg_strategy_grasps_4_deg_higher_than_the_eighth_rounds():
+    """`PRACTISED` at 45° is the eleventh round's strategy (docs/pickup.md); the eighth round's, which
+    it replaced, is docs/strategies/plus45_round8.json. Under the teleop, from initial-state noise
+    seeds 1 and 2, both succeed at 45°; at 49° the practised one succeeds and the former fails."""
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import STRATEGIES
 
-    found = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus45_round11.json")
-    kept, rehearsal = dict(STRATEGIES)[45.0], practice.Rehearsal()
+    former = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus45_round8.json")
+    practised, rehearsal = dict(STRATEGIES)[45.0], practice.Rehearsal()
+    assert former != practised
 
     def successes(strategy, heading):
         return sum(rehearsal.play(strategy, heading, seed, 0.01)[0].success for seed in (1, 2))
 
-    assert successes(found, 45.0) == successes(kept, 45.0) == 2
-    assert successes(found, 49.0) == 2 and successes(kept, 49.0) == 0
+    assert successes(practised, 45.0) == successes(former, 45.0) == 2
+    assert successes(practised, 49.0) == 2 and successes(former, 49.0) == 0

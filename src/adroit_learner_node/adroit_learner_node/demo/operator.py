@@ -35,8 +35,8 @@ Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
 at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
 -27, -9, 9, 27, 45, 63 and 81 deg (those at -81, -63 and -45 grasp with the wrist turned clockwise
 and turn the tube back while lifting; the one at 45 also cups the little finger's
-metacarpal; those at 63 and 81 regrasp, phase 6, and the one at 81 curls its fingers in a
-gait, `Strategy.gait_stagger_s`); a heading gets the strategy practised nearest to it, a tube
+metacarpal; those at 63 and 81 regrasp, phase 6, and those at 45 and 81 curl their fingers in
+a gait, `Strategy.gait_stagger_s`); a heading gets the strategy practised nearest to it, a tube
 having no front (89 deg is 8 deg from 81 and 10 from -81). All but those at -9 and 9 were
 last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth, seventh,
 eighth and ninth rounds).
@@ -206,14 +206,17 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         lift_s=1.0744389879314333, turn=-0.05889636773747792, turn_start_s=4.065365390224746,
         turn_s=0.4565585165929792, lf_cup=0.002453114731114696)),
     (45.0, Strategy(
-        wrist_dev=-0.10166616073480653, thumb_opp=0.8328138402938251, thumb_flex=1.0401868753527397,
-        thumb_j1=0.33128805838200154, thumb_j0=-0.3749059546318899, thumb_s=2.3466055003170783,
-        curl_mcp=1.5226862007058062, curl_pip=1.3045320913897867, curl_start_s=1.2218761262090292,
-        curl_s=0.41935433714360676, wrist_flex=-0.02122794341873651, spread=0.19916023546121206,
-        lift=-0.09878436100727371, lift_start_s=3.7935163002001246, lift_s=1.1448781077253698,
-        turn=-0.36230104936997726, turn_start_s=2.33268246883429, turn_s=0.37631886161416606,
-        lf_cup=0.38133832331678547, turn2=-0.034458136129967364, turn2_start_s=4.520750771383954,
-        turn2_s=0.3546959523702931)),
+        wrist_dev=-0.10166616073480653, thumb_opp=1.047, thumb_flex=1.309, thumb_j1=0.524,
+        thumb_j0=-0.4734849676705928, thumb_s=2.2467124272625525, curl_mcp=1.5020461190689944,
+        curl_pip=1.3045320913897867, curl_start_s=1.2335149915679486, curl_s=0.2,
+        wrist_flex=-0.009315993195043927, spread=0.17757838115489083, lift=-0.09878436100727371,
+        lift_start_s=4.0, lift_s=0.8373277661451867, turn=-0.4223338392651935, turn_start_s=2.6035533604065217,
+        turn_s=0.3, lf_cup=0.3178499055445652, regrasp_start_s=5.8288307802793575,
+        regrasp_s=0.6142345874549117, open_mcp=0.28957757113839255, open_pip=0.8326756751492731,
+        thumb2_opp=-0.07301369591912613, thumb2_flex=1.1931552179999616, close_s=0.8856727019167752,
+        close_mcp=1.5493451214573573, close_pip=1.23627951338695, turn2=-0.007091423853800082,
+        turn2_start_s=4.308125787763237, turn2_s=0.21992255921781753, gait_tilt=-0.03311238625054914,
+        gait_stagger_s=0.3223732855502319)),
     (63.0, Strategy(
         wrist_dev=-0.524, thumb_opp=-0.6053706434725172, thumb_flex=0.6742405706716279,
         thumb_j1=0.223317987050873, thumb_j0=-0.6366341615223182, thumb_s=0.4308413259352251,
@@ -243,7 +246,7 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
 at the exact heading, then for robustness at nearby headings, then scoring the open-loop
 replay of the demonstration with initial-state noise, and last under the teleop at five
 headings over the cell with initial-state noise (docs/pickup.md); the one at 63 deg by CMA-ES
-first (``--method cma --held``), the one at 81 deg by the (1+1) search with ``--held``. The
+first (``--method cma --held``), those at 45 and 81 deg by the (1+1) search with ``--held``. The
 values are kept to full precision: contact makes the outcome sensitive to the last digits."""
 STRATEGIES: tuple[tuple[float, Strategy], ...] = tuple(sorted(((0.0, FRONT), (15.0, TURNED)) + PRACTISED))
 """(heading in deg a strategy was practised at, strategy), by heading."""

@@ -470,3 +470,20 @@ def test_the_practised_45_deg_strategy_grasps_4_deg_higher_than_the_eighth_round
 
     assert successes(practised, 45.0) == successes(former, 45.0) == 2
     assert successes(practised, 49.0) == 2 and successes(former, 49.0) == 0
+
+
+def test_the_twelfth_rounds_45_deg_strategy_also_grasps_at_37_deg_where_the_practised_one_fails():
+    """docs/strategies/plus45_round12.json (docs/pickup.md, the twelfth round; not in `PRACTISED`
+    yet): under the teleop, from initial-state noise seeds 1 and 2, both succeed at 45°; at 37°
+    it succeeds and the practised one fails."""
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import STRATEGIES
+
+    found = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus45_round12.json")
+    practised, rehearsal = dict(STRATEGIES)[45.0], practice.Rehearsal()
+
+    def successes(strategy, heading):
+        return sum(rehearsal.play(strategy, heading, seed, 0.01)[0].success for seed in (1, 2))
+
+    assert successes(found, 45.0) == successes(practised, 45.0) == 2
+    assert successes(found, 37.0) == 2 and successes(practised, 37.0) == 0

@@ -454,36 +454,28 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
     assert successes >= least, (heading, successes)
 
 
-def test_the_practised_45_deg_strategy_grasps_4_deg_higher_than_the_eighth_rounds():
-    """`PRACTISED` at 45° is the eleventh round's strategy (docs/pickup.md); the eighth round's, which
-    it replaced, is docs/strategies/plus45_round8.json. Under the teleop, from initial-state noise
-    seeds 1 and 2, both succeed at 45°; at 49° the practised one succeeds and the former fails."""
+@pytest.mark.parametrize("better, worse, heading", [("practised", "plus45_round8", 49.0),
+                                                    ("plus45_round12", "practised", 37.0)])
+def test_each_later_45_deg_strategy_grasps_where_the_one_before_it_fails(better, worse, heading):
+    """The +45° strategies (docs/pickup.md): `PRACTISED`'s is the eleventh round's, which replaced the
+    eighth round's (docs/strategies/plus45_round8.json); the twelfth round's is
+    docs/strategies/plus45_round12.json, not practised yet. Under the teleop, from initial-state
+    noise seeds 1 and 2, each pair succeeds at 45°, and the later one also at `heading`, where the
+    one before it fails (the eleventh round's grasps higher in the cell, 49°; the twelfth round's
+    lower as well, 37°)."""
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import STRATEGIES
 
-    former = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus45_round8.json")
-    practised, rehearsal = dict(STRATEGIES)[45.0], practice.Rehearsal()
-    assert former != practised
+    def strategy(name):
+        if name == "practised":
+            return dict(STRATEGIES)[45.0]
+        return practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / f"{name}.json")
 
-    def successes(strategy, heading):
-        return sum(rehearsal.play(strategy, heading, seed, 0.01)[0].success for seed in (1, 2))
+    later, before, rehearsal = strategy(better), strategy(worse), practice.Rehearsal()
+    assert later != before
 
-    assert successes(practised, 45.0) == successes(former, 45.0) == 2
-    assert successes(practised, 49.0) == 2 and successes(former, 49.0) == 0
+    def successes(s, at):
+        return sum(rehearsal.play(s, at, seed, 0.01)[0].success for seed in (1, 2))
 
-
-def test_the_twelfth_rounds_45_deg_strategy_also_grasps_at_37_deg_where_the_practised_one_fails():
-    """docs/strategies/plus45_round12.json (docs/pickup.md, the twelfth round; not in `PRACTISED`
-    yet): under the teleop, from initial-state noise seeds 1 and 2, both succeed at 45°; at 37°
-    it succeeds and the practised one fails."""
-    from adroit_learner_node.demo import practice
-    from adroit_learner_node.demo.operator import STRATEGIES
-
-    found = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus45_round12.json")
-    practised, rehearsal = dict(STRATEGIES)[45.0], practice.Rehearsal()
-
-    def successes(strategy, heading):
-        return sum(rehearsal.play(strategy, heading, seed, 0.01)[0].success for seed in (1, 2))
-
-    assert successes(found, 45.0) == successes(practised, 45.0) == 2
-    assert successes(found, 37.0) == 2 and successes(practised, 37.0) == 0
+    assert successes(later, 45.0) == successes(before, 45.0) == 2
+    assert successes(later, heading) == 2 and successes(before, heading) == 0

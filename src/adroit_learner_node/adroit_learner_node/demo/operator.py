@@ -39,7 +39,7 @@ metacarpal; those at 63 and 81 regrasp, phase 6, and those at 45 and 81 curl the
 a gait, `Strategy.gait_stagger_s`); a heading gets the strategy practised nearest to it, a tube
 having no front (89 deg is 8 deg from 81 and 10 from -81). All but those at -9 and 9 were
 last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth, seventh,
-eighth and ninth rounds).
+eighth, ninth and eleventh rounds).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 

@@ -439,10 +439,11 @@ def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
 
 @pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 6), (63.0, 6), (81.0, 4)])
 def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, least):
-    """The fifth, seventh, eighth and ninth practice rounds' claims (docs/pickup.md): played under
-    the teleop at five headings over the ±9° cell, from two initial-state noise seeds (1 %), the
-    strategy lifts the tube square to x in at least 9 (at +45° and the regrasp at +63°: 6; the
-    gait at +81°: 4, at 73° and 77°) of the 10 rollouts it was searched on."""
+    """The fifth, seventh, eighth, ninth and eleventh practice rounds' claims (docs/pickup.md): played
+    under the teleop at five headings over the ±9° cell, from two initial-state noise seeds (1 %),
+    the strategy lifts the tube square to x in at least 9 (at +45°: 6, at 41°–49°; the regrasp at
+    +63°: 6; the gait at +81°: 4, at 73° and 77°) of these 10 rollouts, the ones it was searched on
+    (the eleventh round searched +45° on the eight from 41° to 53°)."""
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import STRATEGIES
 

@@ -108,10 +108,12 @@ def test_short_learning_from_the_demonstration_raises_the_lift(demo0, tmp_path):
     task = make_task("pickup", "demo", demo=demo0)
     config = pickup.learner_config()
     # From the open-loop commands (the paper's initialisation) the noisy samples start low and rise.
-    run = LearningRun(task, InProcessSampleSource(task.sim_params, task.layout), RunSettings(3, 5, 0, tmp_path),
+    # Five samples an iteration make one iteration's mean lift noisy (it can fall for an iteration):
+    # the last two iterations' mean is compared with the first's.
+    run = LearningRun(task, InProcessSampleSource(task.sim_params, task.layout), RunSettings(5, 5, 0, tmp_path),
                       config, initial=pickup.demo_learner(config, task, demo0, init="commands"))
     rows = run.run()
-    assert rows[-1]["lift_height_m"] > rows[0]["lift_height_m"] + 0.01
+    assert np.mean([r["lift_height_m"] for r in rows[-2:]]) > rows[0]["lift_height_m"] + 0.01
     assert (tmp_path / "policy.npz").exists() and (tmp_path / "learning_curve.png").exists()
     # From the teleop law (the default) the first samples already lift the tube, and learning keeps it.
     run = LearningRun(task, InProcessSampleSource(task.sim_params, task.layout), RunSettings(3, 5, 0, tmp_path / "t"),
@@ -437,13 +439,16 @@ def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
     assert record["score"] == pytest.approx(practice.Rehearsal().score(practice.load_strategy(out), 0.0))
 
 
-@pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 6), (63.0, 6), (81.0, 4)])
+@pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 7), (63.0, 5), (81.0, 4)])
 def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, least):
-    """The fifth, seventh, eighth, ninth and eleventh practice rounds' claims (docs/pickup.md): played
+    """The fifth, seventh, eighth, ninth and twelfth practice rounds' claims (docs/pickup.md): played
     under the teleop at five headings over the ±9° cell, from two initial-state noise seeds (1 %),
-    the strategy lifts the tube square to x in at least 9 (at +45°: 6, at 41°–49°; the regrasp at
-    +63°: 6; the gait at +81°: 4, at 73° and 77°) of these 10 rollouts, the ones it was searched on
-    (the eleventh round searched +45° on the eight from 41° to 53°)."""
+    the strategy lifts the tube square to x in at least 9 (at +45°: 7; the regrasp at +63°: 5; the
+    gait at +81°: 4, at 73° and 77°) of these 10 rollouts, the ones it was searched on (the twelfth
+    round searched +45° on these and five more, from noise seed 3). Contact makes a rollout's
+    outcome depend on the last digits of the arithmetic, which differ between machines: +63°
+    succeeded in 6 on the machine the rounds ran on and in 5 on another (+45°: in 8 on both, at
+    37°–49°); the thresholds leave that margin."""
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import STRATEGIES
 
@@ -455,12 +460,12 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
     assert successes >= least, (heading, successes)
 
 
-@pytest.mark.parametrize("better, worse, heading", [("practised", "plus45_round8", 49.0),
-                                                    ("plus45_round12", "practised", 37.0)])
+@pytest.mark.parametrize("better, worse, heading", [("plus45_round11", "plus45_round8", 49.0),
+                                                    ("practised", "plus45_round11", 37.0)])
 def test_each_later_45_deg_strategy_grasps_where_the_one_before_it_fails(better, worse, heading):
-    """The +45° strategies (docs/pickup.md): `PRACTISED`'s is the eleventh round's, which replaced the
-    eighth round's (docs/strategies/plus45_round8.json); the twelfth round's is
-    docs/strategies/plus45_round12.json, not practised yet. Under the teleop, from initial-state
+    """The +45° strategies (docs/pickup.md): `PRACTISED`'s is the twelfth round's, which replaced the
+    eleventh round's (docs/strategies/plus45_round11.json), which had replaced the eighth round's
+    (docs/strategies/plus45_round8.json). Under the teleop, from initial-state
     noise seeds 1 and 2, each pair succeeds at 45°, and the later one also at `heading`, where the
     one before it fails (the eleventh round's grasps higher in the cell, 49°; the twelfth round's
     lower as well, 37°)."""

@@ -39,7 +39,7 @@ metacarpal; those at 63 and 81 regrasp, phase 6, and those at 45 and 81 curl the
 a gait, `Strategy.gait_stagger_s`); a heading gets the strategy practised nearest to it, a tube
 having no front (89 deg is 8 deg from 81 and 10 from -81). All but those at -9 and 9 were
 last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth, seventh,
-eighth, ninth and eleventh rounds).
+eighth, ninth and twelfth rounds).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 
@@ -206,17 +206,16 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         lift_s=1.0744389879314333, turn=-0.05889636773747792, turn_start_s=4.065365390224746,
         turn_s=0.4565585165929792, lf_cup=0.002453114731114696)),
     (45.0, Strategy(
-        wrist_dev=-0.10166616073480653, thumb_opp=1.047, thumb_flex=1.309, thumb_j1=0.524,
-        thumb_j0=-0.4734849676705928, thumb_s=2.2467124272625525, curl_mcp=1.5020461190689944,
-        curl_pip=1.3045320913897867, curl_start_s=1.2335149915679486, curl_s=0.2,
-        wrist_flex=-0.009315993195043927, spread=0.17757838115489083, lift=-0.09878436100727371,
-        lift_start_s=4.0, lift_s=0.8373277661451867, turn=-0.4223338392651935, turn_start_s=2.6035533604065217,
-        turn_s=0.3, lf_cup=0.3178499055445652, regrasp_start_s=5.8288307802793575,
-        regrasp_s=0.6142345874549117, open_mcp=0.28957757113839255, open_pip=0.8326756751492731,
-        thumb2_opp=-0.07301369591912613, thumb2_flex=1.1931552179999616, close_s=0.8856727019167752,
-        close_mcp=1.5493451214573573, close_pip=1.23627951338695, turn2=-0.007091423853800082,
-        turn2_start_s=4.308125787763237, turn2_s=0.21992255921781753, gait_tilt=-0.03311238625054914,
-        gait_stagger_s=0.3223732855502319)),
+        wrist_dev=-0.10166616073480653, thumb_opp=1.0277123621927564, thumb_flex=1.100448716413267,
+        thumb_j1=0.524, thumb_j0=-0.5005242616824399, thumb_s=1.7371506626319744, curl_mcp=1.5020461190689944,
+        curl_pip=1.571, curl_start_s=1.2335149915679486, curl_s=0.5281136854802604,
+        wrist_flex=-0.009315993195043927, spread=0.3, lift=-0.09878436100727371, lift_start_s=4.0, lift_s=0.5,
+        turn=-0.4223338392651935, turn_start_s=2.313688672832907, turn_s=0.3, lf_cup=0.46517616072549456,
+        regrasp_start_s=5.87777676396946, regrasp_s=0.7913355339801909, open_mcp=0.28957757113839255,
+        open_pip=0.8811130123447862, thumb2_opp=-0.32460858413374905, thumb2_flex=1.2241582177538743,
+        close_s=0.7364728062317691, close_mcp=1.3357178081921357, close_pip=1.2496675627704654,
+        turn2=-0.13774236238882923, turn2_start_s=4.308125787763237, turn2_s=0.2,
+        gait_tilt=-0.03311238625054914, gait_stagger_s=0.3223732855502319)),
     (63.0, Strategy(
         wrist_dev=-0.524, thumb_opp=-0.6053706434725172, thumb_flex=0.6742405706716279,
         thumb_j1=0.223317987050873, thumb_j0=-0.6366341615223182, thumb_s=0.4308413259352251,

@@ -439,6 +439,13 @@ def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
     assert record["score"] == pytest.approx(practice.Rehearsal().score(practice.load_strategy(out), 0.0))
 
 
+def _teleop_successes(rehearsal, strategy, headings, seeds=(1, 2)):
+    """Rollouts of `strategy` under the teleop, at each heading from each initial-state noise seed
+    (1 %), that lift the tube square to x; a rollout whose physics diverged counts as a failure."""
+    results = [rehearsal.play(strategy, h, seed, 0.01) for h in headings for seed in seeds]
+    return sum(r is not None and r[0].success for r in results)
+
+
 @pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 7), (63.0, 5), (81.0, 4)])
 def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, least):
     """The fifth, seventh, eighth, ninth and twelfth practice rounds' claims (docs/pickup.md): played
@@ -452,11 +459,8 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import STRATEGIES
 
-    strategy = dict(STRATEGIES)[heading]
-    rehearsal = practice.Rehearsal()
-    results = [rehearsal.play(strategy, heading + offset, seed, 0.01)
-               for offset in (-8.0, -4.0, 0.0, 4.0, 8.0) for seed in (1, 2)]
-    successes = sum(r is not None and r[0].success for r in results)
+    successes = _teleop_successes(practice.Rehearsal(), dict(STRATEGIES)[heading],
+                                  [heading + offset for offset in (-8.0, -4.0, 0.0, 4.0, 8.0)])
     assert successes >= least, (heading, successes)
 
 
@@ -481,7 +485,7 @@ def test_each_later_45_deg_strategy_grasps_where_the_one_before_it_fails(better,
     assert later != before
 
     def successes(s, at):
-        return sum(rehearsal.play(s, at, seed, 0.01)[0].success for seed in (1, 2))
+        return _teleop_successes(rehearsal, s, [at])
 
     assert successes(later, 45.0) == successes(before, 45.0) == 2
     assert successes(later, heading) == 2 and successes(before, heading) == 0

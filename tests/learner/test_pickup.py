@@ -204,6 +204,67 @@ def test_practice_cell_measures_a_strategy_at_a_study_condition_and_refuses_any_
         practice.main(["--heading", "-9", "--cell", str(tmp_path / "cell"), "--trials", "3"])
 
 
+def test_coordinate_search_climbs_a_known_separable_score_one_parameter_at_a_time():
+    """On score = -sum_k ((x_k - x*_k) / STEP_k)^2 over three parameters, with x* one and a half
+    steps above the start in each, one pass with steps +-1, +-0.5 moves each parameter by one
+    step toward x* (the best of its candidates) and a second pass by half a step more, reaching
+    x*; the other parameters never move; a tie keeps the current strategy; unknown names are
+    refused."""
+    import dataclasses
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT
+
+    names = ("lift", "curl_mcp", "turn2")
+    target = {k: getattr(FRONT, k) + 1.5 * practice.STEP[k] for k in names}
+
+    def score(s):
+        return -sum(((getattr(s, k) - target[k]) / practice.STEP[k]) ** 2 for k in names)
+
+    lines, kept = [], []
+    one, one_score = practice.coordinate_search(score, FRONT, names, passes=1, report=lines.append,
+                                                keep=lambda s, v: kept.append(v))
+    for k in names:
+        assert getattr(one, k) == pytest.approx(getattr(FRONT, k) + practice.STEP[k])
+    assert one_score == pytest.approx(-3 * 0.25) and kept == sorted(kept) and len(kept) == 3
+    assert lines[0].startswith("start") and len(lines) == 1 + 2 * len(names)
+    two, two_score = practice.coordinate_search(score, FRONT, names, passes=2, report=lambda _: None)
+    assert two_score == pytest.approx(0.0)
+    untouched = set(practice.STEP) - set(names)
+    assert all(getattr(two, k) == getattr(FRONT, k) for k in untouched)
+    flat, flat_score = practice.coordinate_search(lambda s: 1.0, FRONT, names, report=lambda _: None)
+    assert flat == FRONT and flat_score == 1.0
+    with pytest.raises(ValueError, match="params"):
+        practice.coordinate_search(score, FRONT, ("no_such",))
+    assert dataclasses.asdict(two).keys() == dataclasses.asdict(FRONT).keys()
+
+
+def test_practice_cell_method_scores_candidates_by_the_cell_measure_and_writes_the_best(tmp_path, capsys):
+    """``--method cell`` scores each candidate by `measure_cell` (two trials of study seed 3 here, one
+    parameter, one step): the start's score is the cell measure of the start, and ``--out`` holds a
+    strategy scoring at least that; a heading off the study's conditions or an unknown parameter is
+    refused by name."""
+    import json
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import STRATEGIES
+
+    out = tmp_path / "best.json"
+    assert practice.main(["--heading", "-9", "--method", "cell", "--params", "lift", "--steps", "0.5",
+                          "--trials", "2", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    start = practice.cell_scorer(-9.0, 3, 2)(dict(STRATEGIES)[-9.0])
+    assert f"start: score {start:.3f}" in printed and "pass 1, lift from" in printed
+    assert "% of the cell's 2 trials (study seed 3)" in printed
+    if out.exists():  # written only when a candidate beat the start
+        assert json.loads(out.read_text())["score"] > start
+        practice.load_strategy(out)
+    with pytest.raises(SystemExit, match=r"--heading 80: .*-81, -63, .* 81 deg"):
+        practice.main(["--heading", "80", "--method", "cell", "--trials", "2"])
+    with pytest.raises(SystemExit, match="--params: unknown"):
+        practice.main(["--heading", "-9", "--method", "cell", "--params", "elbow", "--trials", "2"])
+
+
 def test_cma_search_finds_the_optimum_of_a_known_quadratic_within_the_bounds():
     """CMA-ES in `STEP` units: on score = -|z - z*|^2 with z* an interior strategy it gets within
     0.05 STEP of z* from `FRONT`; the coordinates round-trip for in-bounds strategies; a repaired

@@ -3,6 +3,8 @@
     python -m adroit_learner_node.demo.practice --heading -45 [--budget 600] [--offsets -6 0 6]
         [--noise 0.01 --seeds 1] [--turn 0.69] [--seed S] [--method cma --popsize 16 --sigma 1]
         [--start best.json] [--out best.json]
+    python -m adroit_learner_node.demo.practice --heading 63 --method cell [--params turn2 ...]
+        [--study-seed 3] [--workers 2] [--start F.json] [--out F.json]
 
 How the strategies of `operator.PRACTISED` were found. A (1+1) evolution
 strategy: from the best of the starting strategies (`FRONT`, `TURNED` and any
@@ -36,6 +38,17 @@ search's steps seldom leave that plateau; the population ranks those small
 differences. ``--out`` writes the best strategy as JSON, at each new best (so a stopped
 search keeps what it found), and ``--start`` begins a search from such a file, so a search can
 go on in stages.
+
+With ``--method cell`` the search is a coordinate search scored by that measure itself
+(`coordinate_search`, `cell_scorer`): for each parameter of ``--params`` in turn (default: all),
+the candidates move it by ``--steps`` times its `STEP` (-1, -0.5, 0.5, 1), each is scored by
+its teleop law's success over the study condition's cell of ``--heading`` (100 trials as the
+study's, on study seed ``--study-seed``), and the best candidate replaces the current strategy
+if it succeeds more often; ``--budget`` passes over the parameters. Each candidate costs 100
+closed-loop trials (about 30 s on one core, ``--workers`` share them), so this search refines a
+strategy found by the others rather than finding one. Score it on a study seed that no reported
+study uses (3, the default here) and measure the result with ``--cell`` on the studies' seeds:
+searching on a study's own cell trials would fit that study's evaluation.
 
 With ``--cell DIR`` it searches nothing: it measures a strategy (``--start``, else the practised
 one the operator plays) as the generalisation study would, at the study condition of
@@ -332,10 +345,72 @@ def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigm
     return best, best_score
 
 
+def coordinate_search(score, start: Strategy, params=tuple(STEP), steps=(-1.0, -0.5, 0.5, 1.0), passes: int = 1,
+                      report=print, keep=None, start_score: float | None = None) -> tuple[Strategy, float]:
+    """Maximise `score(strategy)` one parameter at a time: for each of `params` in turn, the
+    candidates move it by each of `steps` times its `STEP` (`repaired` into `BOUNDS`; a move the
+    repair undoes is not tried), and the best candidate replaces the current strategy if it scores
+    strictly higher (ties keep the current one). `passes` rounds over `params`. `keep(strategy,
+    score)`, if given, is called with each new best. Returns the best strategy and its score."""
+    unknown = sorted(set(params) - set(STEP))
+    if unknown or not params:
+        raise ValueError(f"params: expected names among {sorted(STEP)}, got {list(params)}")
+    best = start
+    best_score = score(start) if start_score is None else start_score
+    report(f"start: score {best_score:.3f}")
+    for n in range(1, passes + 1):
+        for name in params:
+            here = getattr(best, name)
+            candidates = {}
+            for m in steps:
+                c = repaired({**dataclasses.asdict(best), name: here + m * STEP[name]})
+                if c != best:
+                    candidates.setdefault(getattr(c, name), c)
+            scored = [(value, c, score(c)) for value, c in sorted(candidates.items())]
+            report(f"pass {n}, {name} from {here:.4f}: " + ", ".join(f"{v:.4f} {sc:.3f}" for v, _, sc in scored))
+            if scored:
+                value, c, sc = max(scored, key=lambda t: t[2])
+                if sc > best_score:
+                    best, best_score = c, sc
+                    report(f"pass {n}: {name} = {value:.4f}, score {sc:.3f}")
+                    if keep is not None:
+                        keep(best, best_score)
+    return best, best_score
+
+
+def cell_scorer(heading_deg: float, study_seed: int = 3, trials: int = 100, pool=None):
+    """`score(strategy)`: the success of its teleop law over the default study's cell of `heading_deg`
+    on study seed `study_seed`'s cell trials (`generalize.study.measure_cell`, in a scratch
+    directory), on the trial pool `pool` (None: in process)."""
+    import tempfile
+
+    from adroit_learner_node.generalize import study as st
+
+    settings = st.StudySettings(out=Path("."), seed=study_seed, trials=trials)
+    i = condition_of(heading_deg, st.Study(settings).angles)
+
+    def score(strategy: Strategy) -> float:
+        with tempfile.TemporaryDirectory() as d:
+            cell = st.measure_cell(dataclasses.replace(settings, out=Path(d)), i, strategy, pool)
+        return cell.success("fig12c_start")
+
+    return score
+
+
+def condition_of(heading_deg: float, angles) -> int:
+    """Index of the study condition at `heading_deg`; a clear error naming the conditions otherwise."""
+    found = [i for i, a in enumerate(angles) if math.isclose(a, heading_deg, abs_tol=1e-6)]
+    if not found:
+        raise SystemExit(f"--heading {heading_deg:g}: --cell and --method cell work at a condition of the study, "
+                         "whose headings are " + ", ".join(f"{a:g}" for a in angles) + " deg")
+    return found[0]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--heading", type=float, required=True, help="tube heading, deg")
-    parser.add_argument("--budget", type=int, default=600, help="candidates to try")
+    parser.add_argument("--budget", type=int, default=None,
+                        help="es: candidates to try (default 600); cma: generations (600); cell: passes (1)")
     parser.add_argument("--offsets", type=float, nargs="+", default=[0.0], help="deg around the heading to score")
     parser.add_argument("--noise", type=float, default=0.0, help="initial-state noise fraction of the rollouts")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="initial-state seeds of the rollouts")
@@ -345,8 +420,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=None, help="seed of the search (default: from the heading)")
     parser.add_argument("--replay", action="store_true",
                         help="score the open-loop replay of the demonstration at the offsets and seeds")
-    parser.add_argument("--method", choices=("es", "cma"), default="es",
-                        help="es: (1+1) search, --budget candidates; cma: CMA-ES, --budget generations")
+    parser.add_argument("--method", choices=("es", "cma", "cell"), default="es",
+                        help="es: (1+1) search, --budget candidates; cma: CMA-ES, --budget generations; "
+                             "cell: coordinate search scored over the study cell, --budget passes")
+    parser.add_argument("--params", nargs="+", default=None, metavar="NAME",
+                        help="cell: the parameters searched, in this order (default: all)")
+    parser.add_argument("--steps", type=float, nargs="+", default=[-1.0, -0.5, 0.5, 1.0],
+                        help="cell: each candidate's move, in units of the parameter's STEP (default %(default)s)")
     parser.add_argument("--popsize", type=int, default=16, help="cma: candidates per generation")
     parser.add_argument("--sigma", type=float, default=1.0, help="cma: initial step, in units of each STEP")
     parser.add_argument("--start", type=Path, default=None,
@@ -358,16 +438,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cell", type=Path, default=None, metavar="DIR",
                         help="search nothing: measure the strategy in the study's cell of --heading, in DIR")
     parser.add_argument("--learn", action="store_true", help="--cell: also learn and measure the local policy")
-    parser.add_argument("--study-seed", type=int, default=0, help="--cell: the study's seed (default %(default)s)")
+    parser.add_argument("--study-seed", type=int, default=None,
+                        help="--cell: the study's seed (default 0); --method cell: the seed of the cell trials "
+                             "it scores on (default 3, which no reported study uses)")
     parser.add_argument("--trials", type=int, default=100,
-                        help="--cell: trials in the cell, as the study's --trials (default %(default)s)")
-    parser.add_argument("--workers", type=int, default=1, help="--cell: trial processes (default %(default)s)")
+                        help="--cell, --method cell: trials in the cell, as the study's --trials (default %(default)s)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="--cell, --method cell: trial processes (default %(default)s)")
     args = parser.parse_args(argv)
     start = None
     if args.start is not None:
         start = load_strategy(args.start)
     if args.cell is not None:
-        return measure(args.heading, start, args.cell, args.study_seed, args.learn, args.trials, args.workers)
+        return measure(args.heading, start, args.cell, 0 if args.study_seed is None else args.study_seed,
+                       args.learn, args.trials, args.workers)
 
     def write(strategy: Strategy, score: float) -> None:
         """The best so far to ``--out`` (atomically: a stopped search leaves a whole file)."""
@@ -377,6 +461,9 @@ def main(argv: list[str] | None = None) -> int:
         tmp.replace(args.out)
 
     keep = write if args.out is not None else None
+    if args.method == "cell":
+        return search_cell(args, start, keep)
+    args.budget = 600 if args.budget is None else args.budget
     strategy, score = practise(args.heading, args.budget, tuple(args.offsets), args.noise, tuple(args.seeds),
                                args.replay, args.seed, turn=args.turn, start=start, method=args.method,
                                popsize=args.popsize, sigma=args.sigma, held=args.held, keep=keep)
@@ -397,12 +484,7 @@ def measure(heading_deg: float, strategy: Strategy | None, out: Path, study_seed
         settings = st.StudySettings(out=out, seed=study_seed, trials=trials, workers=workers)
     except ValueError as exc:
         raise SystemExit(f"--cell: {exc}") from exc
-    angles = st.Study(settings).angles
-    found = [i for i, a in enumerate(angles) if math.isclose(a, heading_deg, abs_tol=1e-6)]
-    if not found:
-        raise SystemExit(f"--heading {heading_deg:g}: --cell measures a condition of the study, whose headings are "
-                         + ", ".join(f"{a:g}" for a in angles) + " deg")
-    i = found[0]
+    i = condition_of(heading_deg, st.Study(settings).angles)
     try:
         with tr.TrialPool(workers) as pool:
             cell = st.measure_cell(settings, i, strategy, pool, learn)
@@ -422,6 +504,30 @@ def measure(heading_deg: float, strategy: Strategy | None, out: Path, study_seed
             print(f"{label}: {100 * cell.success(group):.0f} % of {len(cell.rows[group])} trials; by sixth of "
                   f"the cell from {lo:g} deg: " + " ".join(f"{a}/{b}" for a, b in parts))
     (Path(out) / "cell.json").write_text(json.dumps(record, indent=1) + "\n")
+    return 0
+
+
+def search_cell(args, start: Strategy | None, keep) -> int:
+    """``--method cell``: `coordinate_search` scored by `cell_scorer`; prints each pass's candidates."""
+    from adroit_learner_node.generalize import study as st
+    from adroit_learner_node.generalize import trials as tr
+
+    condition_of(args.heading, st.Study(st.StudySettings(out=Path("."))).angles)
+    start = dict(STRATEGIES).get(args.heading) if start is None else start
+    if start is None:
+        raise SystemExit(f"--method cell: no strategy was practised at {args.heading:g} deg; give --start")
+    params = tuple(args.params) if args.params else tuple(STEP)
+    unknown = sorted(set(params) - set(STEP))
+    if unknown:
+        raise SystemExit(f"--params: unknown {unknown}; the parameters are {sorted(STEP)}")
+    seed = 3 if args.study_seed is None else args.study_seed
+    with tr.TrialPool(args.workers) as pool:
+        score = cell_scorer(args.heading, seed, args.trials, pool)
+        strategy, value = coordinate_search(score, start, params, tuple(args.steps),
+                                            1 if args.budget is None else args.budget,
+                                            report=lambda line: print(line, flush=True), keep=keep)
+    print(f"heading {args.heading:g} deg: {100 * value:.0f} % of the cell's {args.trials} trials (study seed {seed})")
+    print(repr(strategy))
     return 0
 
 

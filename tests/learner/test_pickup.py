@@ -514,8 +514,9 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
     the strategy lifts the tube square to x in at least 9 (at +45°: 7; the regrasp at +63°: 5; the
     gait at +81°: 4, at 73° and 77°) of these 10 rollouts, the ones it was searched on (the twelfth
     round searched +45° on these and five more, from noise seed 3). Contact makes a rollout's
-    outcome depend on the last digits of the arithmetic, which differ between machines: +63°
-    succeeded in 6 on the machine the rounds ran on and in 5 on another (+45°: in 8 on both, at
+    outcome depend on the last digits of the arithmetic, which differ between machines: the
+    seventh round's +63° strategy succeeded in 6 on the machine the rounds ran on and in 5 on
+    another, where its refinement (fourteenth round) also succeeds in 5 (+45°: in 8 on both, at
     37°–49°); the thresholds leave that margin."""
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import STRATEGIES
@@ -523,6 +524,23 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
     successes = _teleop_successes(practice.Rehearsal(), dict(STRATEGIES)[heading],
                                   [heading + offset for offset in (-8.0, -4.0, 0.0, 4.0, 8.0)])
     assert successes >= least, (heading, successes)
+
+
+def test_the_refined_63_deg_strategy_holds_the_upper_half_of_its_cell_more_often_than_the_seventh_rounds():
+    """`PRACTISED`'s +63° strategy is the seventh round's (docs/strategies/plus63_round7.json) refined by
+    ``practice --method cell`` (docs/pickup.md, fourteenth round): its second wrist turn pushes further
+    into WRJ1's limit. Under the teleop at 63°, 65°, ..., 71° from initial-state noise seeds 1 and 2
+    it succeeds in 8 of the 10 rollouts on the machine it was found on, the seventh round's in 4;
+    the thresholds leave a rollout's margin each way for machines whose arithmetic differs."""
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import STRATEGIES
+
+    refined = dict(STRATEGIES)[63.0]
+    before = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus63_round7.json")
+    assert refined != before and refined.turn2 < before.turn2
+    rehearsal, upper = practice.Rehearsal(), [63.0, 65.0, 67.0, 69.0, 71.0]
+    later, earlier = _teleop_successes(rehearsal, refined, upper), _teleop_successes(rehearsal, before, upper)
+    assert later >= 7 and later >= earlier + 3, (later, earlier)
 
 
 @pytest.mark.parametrize("better, worse, heading", [("plus45_round11", "plus45_round8", 49.0),

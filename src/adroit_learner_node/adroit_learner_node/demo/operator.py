@@ -39,7 +39,8 @@ metacarpal; those at 63 and 81 regrasp, phase 6, and those at 45 and 81 curl the
 a gait, `Strategy.gait_stagger_s`); a heading gets the strategy practised nearest to it, a tube
 having no front (89 deg is 8 deg from 81 and 10 from -81). All but those at -9 and 9 were
 last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth, seventh,
-eighth, ninth and twelfth rounds).
+eighth, ninth and twelfth rounds; the one at 63 refined in the fourteenth by the cell measure
+itself, ``practice --method cell``).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 
@@ -245,7 +246,7 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
 at the exact heading, then for robustness at nearby headings, then scoring the open-loop
 replay of the demonstration with initial-state noise, and last under the teleop at five
 headings over the cell with initial-state noise (docs/pickup.md); the one at 63 deg by CMA-ES
-first (``--method cma --held``), those at 45 and 81 deg by the (1+1) search with ``--held``. The
+first (``--method cma --held``) and last by ``--method cell``, those at 45 and 81 deg by the (1+1) search with ``--held``. The
 values are kept to full precision: contact makes the outcome sensitive to the last digits."""
 STRATEGIES: tuple[tuple[float, Strategy], ...] = tuple(sorted(((0.0, FRONT), (15.0, TURNED)) + PRACTISED))
 """(heading in deg a strategy was practised at, strategy), by heading."""

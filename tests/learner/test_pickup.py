@@ -263,6 +263,8 @@ def test_practice_cell_method_scores_candidates_by_the_cell_measure_and_writes_t
         practice.main(["--heading", "80", "--method", "cell", "--trials", "2"])
     with pytest.raises(SystemExit, match="--params: unknown"):
         practice.main(["--heading", "-9", "--method", "cell", "--params", "elbow", "--trials", "2"])
+    with pytest.raises(SystemExit, match="--method cell: .*--trials"):
+        practice.main(["--heading", "-9", "--method", "cell", "--trials", "0"])
 
 
 def test_cma_search_finds_the_optimum_of_a_known_quadratic_within_the_bounds():

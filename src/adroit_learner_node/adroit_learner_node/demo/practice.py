@@ -521,6 +521,10 @@ def search_cell(args, start: Strategy | None, keep) -> int:
     if unknown:
         raise SystemExit(f"--params: unknown {unknown}; the parameters are {sorted(STEP)}")
     seed = 3 if args.study_seed is None else args.study_seed
+    try:
+        st.StudySettings(out=Path("."), seed=seed, trials=args.trials)
+    except ValueError as exc:
+        raise SystemExit(f"--method cell: {exc}") from exc
     with tr.TrialPool(args.workers) as pool:
         score = cell_scorer(args.heading, seed, args.trials, pool)
         strategy, value = coordinate_search(score, start, params, tuple(args.steps),

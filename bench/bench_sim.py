@@ -28,12 +28,18 @@ from adroit_sim_node.model import PHYSICS_STEPS_PER_CONTROL  # noqa: E402
 from adroit_sim_node.mujoco_driver import MujocoDriver  # noqa: E402
 
 
-def bench_step(scene: str, periods: int = 200) -> None:
+def bench_step(scene: str, periods: int = 40, pairs: int = 15) -> None:
     """Driver step vs bare mj_step on identical physics: same model, state and tendon forces.
 
     The driver holds closed valves (constant pressures), the bare loop applies the
     same forces as a constant ctrl, so both integrate the same trajectory and the
     difference is the driver's own overhead (pneumatics, ctrl copy, checks).
+
+    Timed as `pairs` interleaved pairs of short blocks (`periods` control periods of
+    the driver, then as many bare steps), each pair giving one ratio: on a noisy
+    2-core machine a single block's time moves by 10-20 % from one repeat to the
+    next, more than the overhead measured, so the figure is the median ratio over
+    the pairs, with its quartiles, and the per-step times are the medians too.
     """
     driver = MujocoDriver()
     driver.configure(DriverConfig(scene=scenes.scene_config(scene)))
@@ -47,24 +53,26 @@ def bench_step(scene: str, periods: int = 200) -> None:
     bare.ctrl[driver.hand.actuator_ids] = driver.pneumatics.force_n()
     n = PHYSICS_STEPS_PER_CONTROL
     zero = np.zeros(40)
-    t_driver = t_bare = float("inf")
-    for _ in range(3):  # interleaved repeats, best of 3: this 2-core machine is noisy
+    t_driver, t_bare = [], []
+    for _ in range(pairs + 1):  # the first pair warms up and is dropped
         t0 = time.perf_counter()
         for _ in range(periods):
             driver.write(zero)
             driver.step(n)
-        t_driver = min(t_driver, (time.perf_counter() - t0) / (periods * n))
+        t_driver.append((time.perf_counter() - t0) / (periods * n))
         t0 = time.perf_counter()
         for _ in range(periods * n):
             mujoco.mj_step(m, bare)
-        t_bare = min(t_bare, (time.perf_counter() - t0) / (periods * n))
+        t_bare.append((time.perf_counter() - t0) / (periods * n))
+    td, tb = np.array(t_driver[1:]), np.array(t_bare[1:])
+    q1, ratio, q3 = np.percentile(td / tb, [25, 50, 75])
     t0 = time.perf_counter()
-    for _ in range(periods):
+    for _ in range(200):
         driver.read()
-    t_read = (time.perf_counter() - t0) / periods
-    print(f"[step] {scene:12s} driver {t_driver * 1e3:.4f} ms/step, bare mj_step {t_bare * 1e3:.4f} ms/step, "
-          f"ratio {t_driver / t_bare:.2f}; read() {t_read * 1e3:.3f} ms/frame; one 50 ms period "
-          f"{(t_driver * n + t_read) * 1e3:.2f} ms")
+    t_read = (time.perf_counter() - t0) / 200
+    print(f"[step] {scene:12s} driver {np.median(td) * 1e3:.4f} ms/step, bare mj_step {np.median(tb) * 1e3:.4f} "
+          f"ms/step, ratio {ratio:.2f} (median of {pairs} interleaved pairs, quartiles {q1:.2f}-{q3:.2f}); "
+          f"read() {t_read * 1e3:.3f} ms/frame; one 50 ms period {(np.median(td) * n + t_read) * 1e3:.2f} ms")
 
 
 def _controller(domain: int):

@@ -66,10 +66,11 @@ def bench_step(scene: str, periods: int = 40, pairs: int = 15) -> None:
         t_bare.append((time.perf_counter() - t0) / (periods * n))
     td, tb = np.array(t_driver[1:]), np.array(t_bare[1:])
     q1, ratio, q3 = np.percentile(td / tb, [25, 50, 75])
+    reads = 200
     t0 = time.perf_counter()
-    for _ in range(200):
+    for _ in range(reads):
         driver.read()
-    t_read = (time.perf_counter() - t0) / 200
+    t_read = (time.perf_counter() - t0) / reads
     print(f"[step] {scene:12s} driver {np.median(td) * 1e3:.4f} ms/step, bare mj_step {np.median(tb) * 1e3:.4f} "
           f"ms/step, ratio {ratio:.2f} (median of {pairs} interleaved pairs, quartiles {q1:.2f}-{q3:.2f}); "
           f"read() {t_read * 1e3:.3f} ms/frame; one 50 ms period {(np.median(td) * n + t_read) * 1e3:.2f} ms")

@@ -352,9 +352,7 @@ def coordinate_search(score, start: Strategy, params=tuple(STEP), steps=(-1.0, -
     repair undoes is not tried), and the best candidate replaces the current strategy if it scores
     strictly higher (ties keep the current one). `passes` rounds over `params`. `keep(strategy,
     score)`, if given, is called with each new best. Returns the best strategy and its score."""
-    unknown = sorted(set(params) - set(STEP))
-    if unknown or not params:
-        raise ValueError(f"params: expected names among {sorted(STEP)}, got {list(params)}")
+    check_params(params)
     best = start
     best_score = score(start) if start_score is None else start_score
     report(f"start: score {best_score:.3f}")
@@ -376,6 +374,13 @@ def coordinate_search(score, start: Strategy, params=tuple(STEP), steps=(-1.0, -
                     if keep is not None:
                         keep(best, best_score)
     return best, best_score
+
+
+def check_params(params) -> None:
+    """ValueError naming the unknown names unless `params` are some of the `Strategy` parameters."""
+    unknown = sorted(set(params) - set(STEP))
+    if unknown or not params:
+        raise ValueError(f"--params: unknown {unknown}; the parameters are {sorted(STEP)}, got {list(params)}")
 
 
 def cell_scorer(heading_deg: float, study_seed: int = 3, trials: int = 100, pool=None):
@@ -509,24 +514,22 @@ def measure(heading_deg: float, strategy: Strategy | None, out: Path, study_seed
 
 def search_cell(args, start: Strategy | None, keep) -> int:
     """``--method cell``: `coordinate_search` scored by `cell_scorer`; prints each pass's candidates."""
-    from adroit_learner_node.generalize import study as st
     from adroit_learner_node.generalize import trials as tr
 
-    condition_of(args.heading, st.Study(st.StudySettings(out=Path("."))).angles)
-    start = dict(STRATEGIES).get(args.heading) if start is None else start
-    if start is None:
-        raise SystemExit(f"--method cell: no strategy was practised at {args.heading:g} deg; give --start")
-    params = tuple(args.params) if args.params else tuple(STEP)
-    unknown = sorted(set(params) - set(STEP))
-    if unknown:
-        raise SystemExit(f"--params: unknown {unknown}; the parameters are {sorted(STEP)}")
     seed = 3 if args.study_seed is None else args.study_seed
-    try:
-        st.StudySettings(out=Path("."), seed=seed, trials=args.trials)
-    except ValueError as exc:
-        raise SystemExit(f"--method cell: {exc}") from exc
+    params = tuple(args.params) if args.params else tuple(STEP)
     with tr.TrialPool(args.workers) as pool:
-        score = cell_scorer(args.heading, seed, args.trials, pool)
+        try:  # refuses a heading off the study's conditions, then bad study settings
+            score = cell_scorer(args.heading, seed, args.trials, pool)
+        except ValueError as exc:
+            raise SystemExit(f"--method cell: {exc}") from exc
+        start = dict(STRATEGIES).get(args.heading) if start is None else start
+        if start is None:
+            raise SystemExit(f"--method cell: no strategy was practised at {args.heading:g} deg; give --start")
+        try:
+            check_params(params)
+        except ValueError as exc:
+            raise SystemExit(str(exc)) from exc
         strategy, value = coordinate_search(score, start, params, tuple(args.steps),
                                             1 if args.budget is None else args.budget,
                                             report=lambda line: print(line, flush=True), keep=keep)

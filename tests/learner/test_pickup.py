@@ -545,21 +545,52 @@ def test_the_refined_63_deg_strategy_holds_the_upper_half_of_its_cell_more_often
     assert later >= 7 and later >= earlier + 3, (later, earlier)
 
 
+def test_the_refined_45_deg_strategy_succeeds_on_more_of_its_cells_trials_than_the_twelfth_rounds(tmp_path):
+    """`PRACTISED`'s +45° strategy is the twelfth round's (docs/strategies/plus45_round12.json) with a
+    shorter, slower first wrist turn, found by ``practice --method cell`` on study seed 3 (docs/pickup.md,
+    fifteenth round). Over the 100 trials of its cell with study seed 0 the two differ in 7: trials
+    53, 54, 64, 70, 71 and 72, where only the refined one succeeds, and 91, where only the twelfth
+    round's does (68 against 63 %). Measured on those 7 as the study measures its cell (`measure_cell`
+    with `only`), it succeeds in 6 and the old one in 1 on the machine it was found on; the
+    thresholds leave a rollout's margin each way."""
+    import dataclasses
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import STRATEGIES
+    from adroit_learner_node.generalize import study as st
+
+    refined = dict(STRATEGIES)[45.0]
+    before = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus45_round12.json")
+    changed = {f.name for f in dataclasses.fields(refined) if getattr(refined, f.name) != getattr(before, f.name)}
+    assert changed == {"turn", "turn_s"} and before.turn < refined.turn < 0.0 and refined.turn_s > before.turn_s
+    differing, c07 = [53, 54, 64, 70, 71, 72, 91], 7
+
+    def successes(strategy, name):
+        settings = st.StudySettings(out=tmp_path / name, seed=0, trials=100, workers=1)
+        cell = st.measure_cell(settings, c07, strategy, only=differing)
+        assert cell.heading_deg == 45.0 and len(cell.rows["fig12c_start"]) == len(differing)
+        return sum(bool(r["success"]) for r in cell.rows["fig12c_start"])
+
+    later, earlier = successes(refined, "refined"), successes(before, "before")
+    assert later >= 5 and later >= earlier + 3, (later, earlier)
+    with pytest.raises(ValueError, match="only: trial indices must be in 0..99"):
+        st.measure_cell(st.StudySettings(out=tmp_path / "bad", seed=0, trials=100, workers=1), c07, refined,
+                        only=[3, 100])
+
+
 @pytest.mark.parametrize("better, worse, heading", [("plus45_round11", "plus45_round8", 49.0),
-                                                    ("practised", "plus45_round11", 37.0)])
+                                                    ("plus45_round12", "plus45_round11", 37.0)])
 def test_each_later_45_deg_strategy_grasps_where_the_one_before_it_fails(better, worse, heading):
-    """The +45° strategies (docs/pickup.md): `PRACTISED`'s is the twelfth round's, which replaced the
+    """The +45° strategies (docs/pickup.md): `PRACTISED`'s is the twelfth round's refined (fifteenth
+    round, docs/strategies/plus45_round12.json the twelfth's, tested above), which replaced the
     eleventh round's (docs/strategies/plus45_round11.json), which had replaced the eighth round's
     (docs/strategies/plus45_round8.json). Under the teleop, from initial-state
     noise seeds 1 and 2, each pair succeeds at 45°, and the later one also at `heading`, where the
     one before it fails (the eleventh round's grasps higher in the cell, 49°; the twelfth round's
     lower as well, 37°)."""
     from adroit_learner_node.demo import practice
-    from adroit_learner_node.demo.operator import STRATEGIES
 
     def strategy(name):
-        if name == "practised":
-            return dict(STRATEGIES)[45.0]
         return practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / f"{name}.json")
 
     later, before, rehearsal = strategy(better), strategy(worse), practice.Rehearsal()

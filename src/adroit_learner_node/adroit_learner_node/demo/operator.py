@@ -211,7 +211,8 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         thumb_j1=0.524, thumb_j0=-0.5005242616824399, thumb_s=1.7371506626319744, curl_mcp=1.5020461190689944,
         curl_pip=1.571, curl_start_s=1.2335149915679486, curl_s=0.5281136854802604,
         wrist_flex=-0.009315993195043927, spread=0.3, lift=-0.09878436100727371, lift_start_s=4.0, lift_s=0.5,
-        turn=-0.4223338392651935, turn_start_s=2.313688672832907, turn_s=0.3, lf_cup=0.46517616072549456,
+        turn=-0.2723338392651935, turn_start_s=2.313688672832907, turn_s=0.44999999999999996,
+        lf_cup=0.46517616072549456,
         regrasp_start_s=5.87777676396946, regrasp_s=0.7913355339801909, open_mcp=0.28957757113839255,
         open_pip=0.8811130123447862, thumb2_opp=-0.32460858413374905, thumb2_flex=1.2241582177538743,
         close_s=0.7364728062317691, close_mcp=1.3357178081921357, close_pip=1.2496675627704654,
@@ -246,7 +247,8 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
 at the exact heading, then for robustness at nearby headings, then scoring the open-loop
 replay of the demonstration with initial-state noise, and last under the teleop at five
 headings over the cell with initial-state noise (docs/pickup.md); the one at 63 deg by CMA-ES
-first (``--method cma --held``) and last by ``--method cell``, those at 45 and 81 deg by the (1+1) search with ``--held``. The
+first (``--method cma --held``) and last by ``--method cell``, those at 45 and 81 deg by the (1+1) search with ``--held``
+(at 45 deg last by ``--method cell``). The
 values are kept to full precision: contact makes the outcome sensitive to the last digits."""
 STRATEGIES: tuple[tuple[float, Strategy], ...] = tuple(sorted(((0.0, FRONT), (15.0, TURNED)) + PRACTISED))
 """(heading in deg a strategy was practised at, strategy), by heading."""

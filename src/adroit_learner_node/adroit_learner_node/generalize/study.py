@@ -34,6 +34,7 @@ import json
 import math
 import os
 import time
+from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -774,7 +775,7 @@ class CellMeasure:
 
 
 def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialPool | None = None,
-                 learn: bool = False) -> CellMeasure:
+                 learn: bool = False, only: Sequence[int] | None = None) -> CellMeasure:
     """Condition i demonstrated by `strategy` (an operator `Strategy`; None: the practised one that
     the study's operator plays), measured in its cell exactly as the study measures it.
 
@@ -783,7 +784,9 @@ def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialP
     each is evaluated on condition i's cell trials (`Study.cell_evaluation`: figure 12c's, and
     12b's). So whether a strategy found by practice would raise the study's cell can be known
     in about 20 s per 100 trials on one core, without a study: for the practised strategy the
-    rows are the study's own. Refuses a directory that already holds a measurement of condition i.
+    rows are the study's own. `only`: the indices of the cell's trials to run (None: all), so two
+    strategies can be compared on the trials where they differ. Refuses a directory that already
+    holds a measurement of condition i, and indices outside the cell's trials.
     """
     from adroit_learner_node import pickup
     from adroit_learner_node.demo.operator import ScriptedOperator, demonstrate
@@ -793,6 +796,8 @@ def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialP
         raise ValueError(f"condition {i}: the study has conditions 0..{settings.conditions - 1}")
     if study.path(i, "demo.npz").exists():
         raise FileExistsError(f"{study.cdir(i)} already holds a measurement; choose another directory")
+    if only is not None and not all(0 <= k < settings.trials for k in only):
+        raise ValueError(f"only: trial indices must be in 0..{settings.trials - 1}, got {list(only)}")
     study.cdir(i).mkdir(parents=True, exist_ok=True)
     yaw = math.radians(study.angles[i])
     demo = demonstrate(yaw, None if strategy is None else ScriptedOperator(yaw, strategy))
@@ -804,7 +809,8 @@ def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialP
         learn_job(job)
         groups.append("fig12b_local")
     with tr.TrialPool(1) if pool is None else nullcontext(pool) as trials:
-        rows = {g: trials.map(tr.run_trial, study.cell_evaluation(g, i).specs) for g in groups}
+        specs = {g: study.cell_evaluation(g, i).specs for g in groups}
+        rows = {g: trials.map(tr.run_trial, v if only is None else [v[k] for k in only]) for g, v in specs.items()}
     return CellMeasure(study.angles[i], study.half_cell, bool(pickup.evaluate(demo.x, HAND_OBJECT).success), rows)
 
 

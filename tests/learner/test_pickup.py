@@ -239,11 +239,45 @@ def test_coordinate_search_climbs_a_known_separable_score_one_parameter_at_a_tim
     assert dataclasses.asdict(two).keys() == dataclasses.asdict(FRONT).keys()
 
 
+def test_coordinate_search_keeps_a_move_only_if_the_confirming_score_agrees():
+    """With `confirm`, a move that wins on the search's score but not on the confirming one (a
+    decoy: `lift` is rewarded by the score alone, as a candidate that was lucky on its trials) is
+    refused and the search goes on from the current strategy, while a move both scores reward
+    (`curl_mcp`) is kept; every confirmation is reported, and the confirming score is computed
+    only for the start and for winning candidates."""
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT
+
+    names = ("lift", "curl_mcp")
+    target = getattr(FRONT, "curl_mcp") + practice.STEP["curl_mcp"]
+
+    def genuine(s):
+        return -((s.curl_mcp - target) / practice.STEP["curl_mcp"]) ** 2
+
+    def score(s):
+        return genuine(s) + 5.0 * (s.lift - FRONT.lift) / practice.STEP["lift"]
+
+    confirmed, lines = [], []
+
+    def confirm(s):
+        confirmed.append(s)
+        return genuine(s) - abs(s.lift - FRONT.lift)
+
+    best, value = practice.coordinate_search(score, FRONT, names, report=lines.append, confirm=confirm)
+    assert best.lift == FRONT.lift and best.curl_mcp == pytest.approx(target) and value == pytest.approx(0.0)
+    assert len(confirmed) == 3 and confirmed[0] == FRONT
+    assert any(line.startswith("pass 1: lift") and line.endswith("refused") for line in lines)
+    assert any(line.startswith("pass 1: curl_mcp") and line.endswith("kept") for line in lines)
+    unconfirmed, _ = practice.coordinate_search(score, FRONT, names, report=lambda _: None)
+    assert unconfirmed.lift > FRONT.lift  # without the confirmation the decoy is taken
+
+
 def test_practice_cell_method_scores_candidates_by_the_cell_measure_and_writes_the_best(tmp_path, capsys):
     """``--method cell`` scores each candidate by `measure_cell` (two trials of study seed 3 here, one
-    parameter, one step): the start's score is the cell measure of the start, and ``--out`` holds a
-    strategy scoring at least that; a heading off the study's conditions or an unknown parameter is
-    refused by name."""
+    parameter, one step) and confirms a winner on study seed 4's: the start's scores are the cell
+    measures of the start, and ``--out`` holds a strategy scoring more; a heading off the study's
+    conditions, an unknown parameter, a bad ``--trials`` and a confirming seed equal to the
+    search's are refused by name."""
     import json
 
     from adroit_learner_node.demo import practice
@@ -254,7 +288,9 @@ def test_practice_cell_method_scores_candidates_by_the_cell_measure_and_writes_t
                           "--trials", "2", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     start = practice.cell_scorer(-9.0, 3, 2)(dict(STRATEGIES)[-9.0])
+    confirming = practice.cell_scorer(-9.0, 4, 2)(dict(STRATEGIES)[-9.0])
     assert f"start: score {start:.3f}" in printed and "pass 1, lift from" in printed
+    assert f"start: confirming score {confirming:.3f}" in printed
     assert "% of the cell's 2 trials (study seed 3)" in printed
     if out.exists():  # written only when a candidate beat the start
         assert json.loads(out.read_text())["score"] > start
@@ -265,6 +301,8 @@ def test_practice_cell_method_scores_candidates_by_the_cell_measure_and_writes_t
         practice.main(["--heading", "-9", "--method", "cell", "--params", "elbow", "--trials", "2"])
     with pytest.raises(SystemExit, match="--method cell: .*--trials"):
         practice.main(["--heading", "-9", "--method", "cell", "--trials", "0"])
+    with pytest.raises(SystemExit, match="--confirm-seed 3: must differ"):
+        practice.main(["--heading", "-9", "--method", "cell", "--confirm-seed", "3", "--trials", "2"])
 
 
 def test_cma_search_finds_the_optimum_of_a_known_quadratic_within_the_bounds():

@@ -44,7 +44,12 @@ With ``--method cell`` the search is a coordinate search scored by that measure 
 the candidates move it by ``--steps`` times its `STEP` (-1, -0.5, 0.5, 1), each is scored by
 its teleop law's success over the study condition's cell of ``--heading`` (100 trials as the
 study's, on study seed ``--study-seed``), and the best candidate replaces the current strategy
-if it succeeds more often; ``--budget`` passes over the parameters. Each candidate costs 100
+if it succeeds more often, there and on the cell trials of study seed ``--confirm-seed`` (4;
+``--no-confirm``: on the search's trials alone); ``--budget`` passes over the parameters. The
+confirmation is there because the best of some 70 candidates on the same 100 trials is partly
+the luckiest on them: at -81 deg a pass without it went from 74 to 83 % on seed 3, and the result
+succeeded in 81 / 80 / 78 % of the cells of seeds 0 / 1 / 2 against the practised strategy's
+80 / 79 / 79 % (docs/pickup.md, fifteenth round). Each candidate costs 100
 closed-loop trials (about 30 s on one core, ``--workers`` share them), so this search refines a
 strategy found by the others rather than finding one. Score it on a study seed that no reported
 study uses (3, the default here) and measure the result with ``--cell`` on the studies' seeds:
@@ -346,16 +351,25 @@ def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigm
 
 
 def coordinate_search(score, start: Strategy, params=tuple(STEP), steps=(-1.0, -0.5, 0.5, 1.0), passes: int = 1,
-                      report=print, keep=None, start_score: float | None = None) -> tuple[Strategy, float]:
+                      report=print, keep=None, start_score: float | None = None,
+                      confirm=None) -> tuple[Strategy, float]:
     """Maximise `score(strategy)` one parameter at a time: for each of `params` in turn, the
     candidates move it by each of `steps` times its `STEP` (`repaired` into `BOUNDS`; a move the
     repair undoes is not tried), and the best candidate replaces the current strategy if it scores
     strictly higher (ties keep the current one). `passes` rounds over `params`. `keep(strategy,
-    score)`, if given, is called with each new best. Returns the best strategy and its score."""
+    score)`, if given, is called with each new best. Returns the best strategy and its score.
+
+    `confirm`, if given, is a second score on other data (`cell_scorer` on another study seed's
+    trials): the best of many candidates on one set of trials is partly the luckiest on those
+    trials, so a candidate that beats the current strategy replaces it only if it also scores
+    strictly higher by `confirm`."""
     check_params(params)
     best = start
     best_score = score(start) if start_score is None else start_score
     report(f"start: score {best_score:.3f}")
+    best_confirmed = None if confirm is None else confirm(start)
+    if confirm is not None:
+        report(f"start: confirming score {best_confirmed:.3f}")
     for n in range(1, passes + 1):
         for name in params:
             here = getattr(best, name)
@@ -368,6 +382,13 @@ def coordinate_search(score, start: Strategy, params=tuple(STEP), steps=(-1.0, -
             report(f"pass {n}, {name} from {here:.4f}: " + ", ".join(f"{v:.4f} {sc:.3f}" for v, _, sc in scored))
             if scored:
                 value, c, sc = max(scored, key=lambda t: t[2])
+                if sc > best_score and confirm is not None:
+                    confirmed = confirm(c)
+                    report(f"pass {n}: {name} = {value:.4f} confirming score {confirmed:.3f} against "
+                           f"{best_confirmed:.3f}: " + ("kept" if confirmed > best_confirmed else "refused"))
+                    if confirmed <= best_confirmed:
+                        continue
+                    best_confirmed = confirmed
                 if sc > best_score:
                     best, best_score = c, sc
                     report(f"pass {n}: {name} = {value:.4f}, score {sc:.3f}")
@@ -446,6 +467,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--study-seed", type=int, default=None,
                         help="--cell: the study's seed (default 0); --method cell: the seed of the cell trials "
                              "it scores on (default 3, which no reported study uses)")
+    parser.add_argument("--confirm-seed", type=int, default=None,
+                        help="--method cell: a candidate that beats the current strategy is kept only if it "
+                             "also succeeds more often on this study seed's cell trials (default 4)")
+    parser.add_argument("--no-confirm", action="store_true",
+                        help="--method cell: keep the best candidate on the search's trials alone")
     parser.add_argument("--trials", type=int, default=100,
                         help="--cell, --method cell: trials in the cell, as the study's --trials (default %(default)s)")
     parser.add_argument("--workers", type=int, default=1,
@@ -517,10 +543,14 @@ def search_cell(args, start: Strategy | None, keep) -> int:
     from adroit_learner_node.generalize import trials as tr
 
     seed = 3 if args.study_seed is None else args.study_seed
+    confirm_seed = None if args.no_confirm else (4 if args.confirm_seed is None else args.confirm_seed)
+    if confirm_seed == seed:
+        raise SystemExit(f"--confirm-seed {confirm_seed}: must differ from the search's study seed {seed}")
     params = tuple(args.params) if args.params else tuple(STEP)
     with tr.TrialPool(args.workers) as pool:
         try:  # refuses a heading off the study's conditions, then bad study settings
             score = cell_scorer(args.heading, seed, args.trials, pool)
+            confirm = None if confirm_seed is None else cell_scorer(args.heading, confirm_seed, args.trials, pool)
         except ValueError as exc:
             raise SystemExit(f"--method cell: {exc}") from exc
         start = dict(STRATEGIES).get(args.heading) if start is None else start
@@ -532,7 +562,8 @@ def search_cell(args, start: Strategy | None, keep) -> int:
             raise SystemExit(str(exc)) from exc
         strategy, value = coordinate_search(score, start, params, tuple(args.steps),
                                             1 if args.budget is None else args.budget,
-                                            report=lambda line: print(line, flush=True), keep=keep)
+                                            report=lambda line: print(line, flush=True), keep=keep,
+                                            confirm=confirm)
     print(f"heading {args.heading:g} deg: {100 * value:.0f} % of the cell's {args.trials} trials (study seed {seed})")
     print(repr(strategy))
     return 0

@@ -249,7 +249,7 @@ def test_coordinate_search_keeps_a_move_only_if_the_confirming_score_agrees():
     from adroit_learner_node.demo.operator import FRONT
 
     names = ("lift", "curl_mcp")
-    target = getattr(FRONT, "curl_mcp") + practice.STEP["curl_mcp"]
+    target = FRONT.curl_mcp + practice.STEP["curl_mcp"]
 
     def genuine(s):
         return -((s.curl_mcp - target) / practice.STEP["curl_mcp"]) ** 2

@@ -540,6 +540,13 @@ def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
     assert record["score"] == pytest.approx(practice.Rehearsal().score(practice.load_strategy(out), 0.0))
 
 
+def _kept_strategy(name):
+    """A strategy that a later practice round replaced, as kept in docs/strategies/NAME.json."""
+    from adroit_learner_node.demo import practice
+
+    return practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / f"{name}.json")
+
+
 def _teleop_successes(rehearsal, strategy, headings, seeds=(1, 2)):
     """Rollouts of `strategy` under the teleop, at each heading from each initial-state noise seed
     (1 %), that lift the tube square to x; a rollout whose physics diverged counts as a failure."""
@@ -576,7 +583,7 @@ def test_the_refined_63_deg_strategy_holds_the_upper_half_of_its_cell_more_often
     from adroit_learner_node.demo.operator import STRATEGIES
 
     refined = dict(STRATEGIES)[63.0]
-    before = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus63_round7.json")
+    before = _kept_strategy("plus63_round7")
     assert refined != before and refined.turn2 < before.turn2
     rehearsal, upper = practice.Rehearsal(), [63.0, 65.0, 67.0, 69.0, 71.0]
     later, earlier = _teleop_successes(rehearsal, refined, upper), _teleop_successes(rehearsal, before, upper)
@@ -593,12 +600,11 @@ def test_the_refined_45_deg_strategy_succeeds_on_more_of_its_cells_trials_than_t
     thresholds leave a rollout's margin each way."""
     import dataclasses
 
-    from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import STRATEGIES
     from adroit_learner_node.generalize import study as st
 
     refined = dict(STRATEGIES)[45.0]
-    before = practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / "plus45_round12.json")
+    before = _kept_strategy("plus45_round12")
     changed = {f.name for f in dataclasses.fields(refined) if getattr(refined, f.name) != getattr(before, f.name)}
     assert changed == {"turn", "turn_s"} and before.turn < refined.turn < 0.0 and refined.turn_s > before.turn_s
     differing, c07 = [53, 54, 64, 70, 71, 72, 91], 7
@@ -628,10 +634,7 @@ def test_each_later_45_deg_strategy_grasps_where_the_one_before_it_fails(better,
     lower as well, 37°)."""
     from adroit_learner_node.demo import practice
 
-    def strategy(name):
-        return practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / f"{name}.json")
-
-    later, before, rehearsal = strategy(better), strategy(worse), practice.Rehearsal()
+    later, before, rehearsal = _kept_strategy(better), _kept_strategy(worse), practice.Rehearsal()
     assert later != before
 
     def successes(s, at):

@@ -367,8 +367,8 @@ def coordinate_search(score, start: Strategy, params=tuple(STEP), steps=(-1.0, -
     best = start
     best_score = score(start) if start_score is None else start_score
     report(f"start: score {best_score:.3f}")
-    best_confirmed = None if confirm is None else confirm(start)
     if confirm is not None:
+        best_confirmed = confirm(start)
         report(f"start: confirming score {best_confirmed:.3f}")
     for n in range(1, passes + 1):
         for name in params:
@@ -382,14 +382,14 @@ def coordinate_search(score, start: Strategy, params=tuple(STEP), steps=(-1.0, -
             report(f"pass {n}, {name} from {here:.4f}: " + ", ".join(f"{v:.4f} {sc:.3f}" for v, _, sc in scored))
             if scored:
                 value, c, sc = max(scored, key=lambda t: t[2])
-                if sc > best_score and confirm is not None:
-                    confirmed = confirm(c)
-                    report(f"pass {n}: {name} = {value:.4f} confirming score {confirmed:.3f} against "
-                           f"{best_confirmed:.3f}: " + ("kept" if confirmed > best_confirmed else "refused"))
-                    if confirmed <= best_confirmed:
-                        continue
-                    best_confirmed = confirmed
                 if sc > best_score:
+                    if confirm is not None:
+                        confirmed = confirm(c)
+                        report(f"pass {n}: {name} = {value:.4f} confirming score {confirmed:.3f} against "
+                               f"{best_confirmed:.3f}: " + ("kept" if confirmed > best_confirmed else "refused"))
+                        if confirmed <= best_confirmed:
+                            continue
+                        best_confirmed = confirmed
                     best, best_score = c, sc
                     report(f"pass {n}: {name} = {value:.4f}, score {sc:.3f}")
                     if keep is not None:

@@ -61,8 +61,8 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
     for key in ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
                 "nn_proprio_success", "best_local_success"):
         assert 0.0 <= summary[key] <= 1.0, key
-        # The paper's rule (lifted and held at any angle) counts every success of ours and more.
-        assert summary["paper_rule_success"][key] >= summary[key], key
+        # Lifted and held at any angle counts every success (which also wants x) and more.
+        assert summary["lifted_any_angle_success"][key] >= summary[key], key
     assert json.loads((out / "summary.json").read_text())["settings"] == settings.identity()
     figures = {p.name for p in (out / "figures").glob("*.png")}
     assert figures == {"fig12a_demo.png", "fig12b_local.png", "fig12c_start.png", "fig13_demo_vs_local.png", "fig14_local_range.png",

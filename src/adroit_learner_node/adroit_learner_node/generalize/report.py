@@ -91,14 +91,14 @@ def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float],
         rows.append([f"fig. {fig}", name, what, fg.pct(rates[name]), fg.pct(held[name]), note])
         text.append(f"![](figures/{path.name})")
     table = fg.markdown_table(["paper figure", "policy", "what", "ours (random orientations)",
-                               "ours, lifted and held at any angle (the paper's rule)", "paper"], rows)
+                               "ours, lifted and held at any angle", "paper"], rows)
     atomic_text(out / "tables" / "global_policies.md", table)
     sections.append(
         "## Global policies on random orientations (paper figures 15, 17-20)\n\n"
         f"{study.s.trials} headings uniform over ±{study.s.span_deg / 2:g}° (the same headings and initial-state "
-        "seeds for every policy); black lines mark the conditions. Success is our rule (lifted, held and "
-        "within 20° of x); the paper counts a tube lifted and held at any angle (section 7.1), which the "
-        "second column counts.\n\n" + "\n\n".join(text) + "\n\n" + table)
+        "seeds for every policy); black lines mark the conditions. Success is the paper's rule for these "
+        "figures (section 8.1: stationary, both ends lifted, along x; ours: within 20° of x); the second "
+        "column counts a tube lifted and held at any angle, section 7.1's \"lifted\".\n\n" + "\n\n".join(text) + "\n\n" + table)
     return rates, held
 
 
@@ -245,7 +245,7 @@ def write_report(study: Study) -> dict:
         "nearest_neighbor_success": globals_["nearest_neighbour"],
         **{f"{n.name}_success": globals_[n.name] for n in study.s.networks},
         "best_local_success": globals_["best_local"], "best_local_condition": best,
-        "paper_rule_success": {("nearest_neighbor" if k == "nearest_neighbour" else k) + "_success": v
+        "lifted_any_angle_success": {("nearest_neighbor" if k == "nearest_neighbour" else k) + "_success": v
                                for k, v in held.items()},
         "paper": {"nearest_neighbor_success": PAPER_NEAREST, "nn_blind_touch_success": 0.74},
         "conditions_deg": study.angles,
@@ -262,7 +262,7 @@ def write_report(study: Study) -> dict:
 
 def _report_text(study: Study, summary: dict, sections: list[str]) -> str:
     s = study.s
-    held = summary["paper_rule_success"]
+    held = summary["lifted_any_angle_success"]
     rows = [["nearest neighbour, random orientations (fig. 15)", fg.pct(summary["nearest_neighbor_success"]),
              fg.pct(held["nearest_neighbor_success"]), "90.8 %", ">= 90 %"]]
     rows += [[f"{n.name}: {n.hidden_layers}x{n.width}, inputs {study.selector(n)} (fig. {n.paper_figure})",
@@ -271,7 +271,7 @@ def _report_text(study: Study, summary: dict, sections: list[str]) -> str:
     rows.append([f"best single local policy, c{summary['best_local_condition']:02d} (fig. 14)",
                  fg.pct(summary["best_local_success"]), fg.pct(held["best_local_success"]), "well below the networks",
                  "well below nearest neighbour"])
-    head = fg.markdown_table(["figure", "ours", "ours, lifted and held at any angle (paper's rule)", "paper",
+    head = fg.markdown_table(["figure", "ours", "ours, lifted and held at any angle", "paper",
                               "issue target"], rows)
     return (f"# Generalisation across tube orientations (paper section 8)\n\n"
             f"{s.conditions} conditions over {s.span_deg:g}° ({', '.join(f'{a:+.0f}°' for a in study.angles)}), "

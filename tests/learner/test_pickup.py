@@ -515,6 +515,40 @@ def test_a_finger_gait_curls_the_fingers_one_after_another_and_is_none_by_defaul
                    for lo, hi in [practice.BOUNDS[k]])
 
 
+def test_a_roll_turns_the_fingers_targets_against_each_other_after_the_grasp_and_is_none_by_default():
+    """`Strategy.roll` adds `roll` times each finger's `GAIT_RANK` to its J2 and J1 targets, ramped
+    from `roll_start_s` over `roll_s`, and moves nothing else; a strategy without it is the same
+    strategy; the search keeps the roll's end within `ROLL_END_S`."""
+    import dataclasses
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT, GAIT_RANK, ScriptedOperator
+    from adroit_msgs_py.layout import JOINT_NAMES
+
+    assert FRONT.roll == 0.0
+    # a curl of 0.9 keeps every rolled target within the joints' limits (no clipping)
+    plain = dataclasses.replace(FRONT, curl_mcp=0.9, curl_pip=0.9)
+    rolled = dataclasses.replace(plain, roll=-0.4, roll_start_s=4.5, roll_s=0.5)
+    a, b = ScriptedOperator(0.0, strategy=plain), ScriptedOperator(0.0, strategy=rolled)
+    driven = [k for k, n in enumerate(JOINT_NAMES) if n[:2] in ("FF", "MF", "RF", "LF") and n[2:] in ("J2", "J1")]
+    coupled = [k for k, n in enumerate(JOINT_NAMES) if n[:2] in ("FF", "MF", "RF", "LF") and n[2:] == "J0"]
+    for t, ramp in ((0.0, 0.0), (4.5, 0.0), (4.75, 0.5), (5.0, 1.0), (6.0, 1.0)):
+        moved = b.glove(t) - a.glove(t)
+        assert np.array_equal(np.delete(moved, driven + coupled), np.zeros(len(moved) - len(driven + coupled))), t
+        for k in driven:
+            assert moved[k] == pytest.approx(-0.4 * GAIT_RANK[JOINT_NAMES[k][:2]] * ramp), (t, JOINT_NAMES[k])
+    # index finger curls further, little finger opens, for a negative roll
+    assert b.glove(5.0)[JOINT_NAMES.index("FFJ2")] > a.glove(5.0)[JOINT_NAMES.index("FFJ2")]
+    assert b.glove(5.0)[JOINT_NAMES.index("LFJ2")] < a.glove(5.0)[JOINT_NAMES.index("LFJ2")]
+    late = practice.repaired({**dataclasses.asdict(rolled), "roll_start_s": 5.5, "roll_s": 1.0})
+    assert late.roll_start_s + late.roll_s == pytest.approx(practice.ROLL_END_S)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        m = practice.mutate(rolled, rng, 4.0)
+        assert practice.BOUNDS["roll"][0] <= m.roll <= practice.BOUNDS["roll"][1]
+        assert m.roll_start_s + m.roll_s <= practice.ROLL_END_S + 1e-9
+
+
 def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
     """``--out`` is written at every new best: a search called back with each improvement leaves
     the last one on disk, whole, and ``--start`` reads it back."""
@@ -574,7 +608,8 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
 
 
 def test_the_refined_63_deg_strategy_holds_the_upper_half_of_its_cell_more_often_than_the_seventh_rounds():
-    """`PRACTISED`'s +63° strategy is the seventh round's (docs/strategies/plus63_round7.json) refined by
+    """The fourteenth round's +63° strategy (docs/strategies/plus63_round14.json, which `PRACTISED`'s
+    adds a roll to, tested below) is the seventh round's (docs/strategies/plus63_round7.json) refined by
     ``practice --method cell`` (docs/pickup.md, fourteenth round): its second wrist turn pushes further
     into WRJ1's limit. Under the teleop at 63°, 65°, ..., 71° from initial-state noise seeds 1 and 2
     it succeeds in 8 of the 10 rollouts on the machine it was found on, the seventh round's in 4;
@@ -582,12 +617,41 @@ def test_the_refined_63_deg_strategy_holds_the_upper_half_of_its_cell_more_often
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import STRATEGIES
 
-    refined = dict(STRATEGIES)[63.0]
+    refined = _kept_strategy("plus63_round14")
     before = _kept_strategy("plus63_round7")
-    assert refined != before and refined.turn2 < before.turn2
+    assert refined != before and refined.turn2 < before.turn2 and refined.roll == before.roll == 0.0
     rehearsal, upper = practice.Rehearsal(), [63.0, 65.0, 67.0, 69.0, 71.0]
     later, earlier = _teleop_successes(rehearsal, refined, upper), _teleop_successes(rehearsal, before, upper)
     assert later >= 7 and later >= earlier + 3, (later, earlier)
+
+
+def test_the_63_deg_strategy_with_its_roll_succeeds_on_more_of_its_cells_trials_than_without(tmp_path):
+    """`PRACTISED`'s +63° strategy is the fourteenth round's (docs/strategies/plus63_round14.json) with
+    a roll after the lift (`Strategy.roll`, docs/pickup.md, sixteenth round), which leaves the tube
+    7°–16° off x instead of 18°–23°. Over the 100 trials of its cell with study seed 0 it succeeds in
+    86, the fourteenth round's in 56, and in none of the 100 does only the old one succeed. Measured on
+    7 of the 30 where only the new one succeeds, as the study measures its cell (`measure_cell` with
+    `only`), the new one succeeds in all 7 and the old one in none on the machine it was found on;
+    the thresholds leave a margin each way."""
+    import dataclasses
+
+    from adroit_learner_node.demo.operator import STRATEGIES
+    from adroit_learner_node.generalize import study as st
+
+    rolled = dict(STRATEGIES)[63.0]
+    before = _kept_strategy("plus63_round14")
+    assert dataclasses.replace(rolled, roll=0.0, roll_start_s=before.roll_start_s, roll_s=before.roll_s) == before
+    assert rolled.roll < 0.0
+    chosen, c08 = [12, 32, 46, 58, 63, 80, 97], 8
+
+    def successes(strategy, name):
+        settings = st.StudySettings(out=tmp_path / name, seed=0, trials=100, workers=1)
+        cell = st.measure_cell(settings, c08, strategy, only=chosen)
+        assert cell.heading_deg == 63.0 and len(cell.rows["fig12c_start"]) == len(chosen)
+        return sum(bool(r["success"]) for r in cell.rows["fig12c_start"])
+
+    later, earlier = successes(rolled, "rolled"), successes(before, "before")
+    assert later >= 5 and later >= earlier + 4, (later, earlier)
 
 
 def test_the_refined_45_deg_strategy_succeeds_on_more_of_its_cells_trials_than_the_twelfth_rounds(tmp_path):

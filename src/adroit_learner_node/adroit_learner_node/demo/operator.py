@@ -28,19 +28,22 @@ The strategy, in phases (times in s, see `Strategy`):
    "auxiliary finger motions to reposition the rod"); the fingers reopen and the
    thumb moves to new targets while the wrist turns back (`turn`), then the
    fingers close again and the wrist turns the tube toward x while lifting
-   (`turn2`): the wrist's range is used twice, a ratchet.
+   (`turn2`): the wrist's range is used twice, a ratchet;
+7. roll (some strategies): once the tube is up, the index finger curls further and the
+   little finger opens (or the other way), and the tube turns in the hand about the palm
+   normal, toward x, past where the wrist's limit leaves it.
 
 Tuned by experiment against the MuJoCo driver (see docs/pickup.md): `FRONT`
 (found at 0 deg), `TURNED` (later curling, the wrist turned to its limit; found
 at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
 -27, -9, 9, 27, 45, 63 and 81 deg (those at -81, -63 and -45 grasp with the wrist turned clockwise
 and turn the tube back while lifting; the one at 45 also cups the little finger's
-metacarpal; those at 63 and 81 regrasp, phase 6, and those at 45 and 81 curl their fingers in
-a gait, `Strategy.gait_stagger_s`); a heading gets the strategy practised nearest to it, a tube
+metacarpal; those at 63 and 81 regrasp, phase 6, those at 45 and 81 curl their fingers in
+a gait, `Strategy.gait_stagger_s`, and the one at 63 rolls the tube in the hand, phase 7); a heading gets the strategy practised nearest to it, a tube
 having no front (89 deg is 8 deg from 81 and 10 from -81). All but those at -9 and 9 were
 last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth, seventh,
 eighth, ninth and twelfth rounds; the one at 63 refined in the fourteenth by the cell measure
-itself, ``practice --method cell``).
+itself, ``practice --method cell``, and given its roll in the sixteenth).
 Between and beyond them the tube is often lifted but not square to x, or
 knocked away: measured, not hidden.
 
@@ -109,6 +112,10 @@ class Strategy:
             ... +1 little finger) and their starts by `gait_stagger_s` times it, so the fingers
             close one after another, or some further than others, and roll a tube lying across
             them about the palm normal; 0 = all four together, as the strategies before it.
+        roll, roll_start_s, roll_s: a roll after the grasp (some strategies): from `roll_start_s`,
+            over `roll_s`, each finger's J2 and J1 targets change by `roll` times its `GAIT_RANK`,
+            so the fingers holding the tube against the palm turn it in the hand about the palm
+            normal, further than the wrist, at its limit, can; 0 = none, as the strategies before it.
     """
 
     wrist_dev: float = 0.0
@@ -145,6 +152,9 @@ class Strategy:
     turn2_s: float = 0.5
     gait_tilt: float = 0.0
     gait_stagger_s: float = 0.0
+    roll: float = 0.0
+    roll_start_s: float = 5.0
+    roll_s: float = 0.5
 
 
 REGRASP_FIELDS: tuple[str, ...] = tuple(dropwhile(lambda name: name != "regrasp_start_s",
@@ -229,7 +239,7 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         open_pip=0.33636911084924737, thumb2_opp=1.047, thumb2_flex=0.3942598849719148,
         close_start_s=4.440551978133436, close_s=0.5286842038179009, close_mcp=1.0949689448798194,
         close_pip=0.6574865898339806, turn2=-0.65, turn2_start_s=4.358745199407875,
-        turn2_s=0.7649514176433584)),
+        turn2_s=0.7649514176433584, roll=-0.6, roll_start_s=4.55, roll_s=0.5)),
     (81.0, Strategy(
         wrist_dev=-0.524, thumb_opp=-1.047, thumb_flex=1.309, thumb_j1=0.2946176688533262,
         thumb_j0=-1.388253990102795, thumb_s=0.3, curl_mcp=0.5886412230660648, curl_pip=0.5283850308114195,
@@ -315,6 +325,7 @@ class ScriptedOperator:
         turn = _ramp(t_s, s.turn_start_s, s.turn_s)
         reopen = _ramp(t_s, s.regrasp_start_s, s.regrasp_s)
         turn2 = _ramp(t_s, s.turn2_start_s, s.turn2_s)
+        roll = s.roll * _ramp(t_s, s.roll_start_s, s.roll_s)
 
         def fingers(first: float, reopened: float, closed: float, close: float) -> float:
             return (first * (1 - reopen) + reopened * reopen) * (1 - close) + closed * close
@@ -328,8 +339,9 @@ class ScriptedOperator:
             tilt, stagger = s.gait_tilt * GAIT_RANK[f], s.gait_stagger_s * GAIT_RANK[f]
             curl_f = _ramp(t_s, s.curl_start_s + stagger, s.curl_s)
             close_f = _ramp(t_s, s.close_start_s + stagger, s.close_s)
-            angles[f"{f}J2"] = fingers((s.curl_mcp + tilt) * curl_f, s.open_mcp, s.close_mcp + tilt, close_f)
-            angles[f"{f}J1"] = fingers((s.curl_pip + tilt) * curl_f, s.open_pip, s.close_pip + tilt, close_f)
+            rolled = roll * GAIT_RANK[f]
+            angles[f"{f}J2"] = fingers((s.curl_mcp + tilt) * curl_f, s.open_mcp, s.close_mcp + tilt, close_f) + rolled
+            angles[f"{f}J1"] = fingers((s.curl_pip + tilt) * curl_f, s.open_pip, s.close_pip + tilt, close_f) + rolled
             angles[f"{f}J3"] = s.spread * SPREAD_SIGN[f] * early
         return hand_pose(**angles)
 

@@ -89,7 +89,8 @@ STEP = dict(wrist_dev=0.15, thumb_opp=0.2, thumb_flex=0.2, thumb_j1=0.15, thumb_
             lift_start_s=0.3, lift_s=0.3, turn=0.15, turn_start_s=0.3, turn_s=0.3,
             lf_cup=0.2, regrasp_start_s=0.3, regrasp_s=0.2, open_mcp=0.2, open_pip=0.2, thumb2_opp=0.2,
             thumb2_flex=0.2, close_start_s=0.3, close_s=0.2, close_mcp=0.2, close_pip=0.2, turn2=0.15,
-            turn2_start_s=0.3, turn2_s=0.2, gait_tilt=0.15, gait_stagger_s=0.25)
+            turn2_start_s=0.3, turn2_s=0.2, gait_tilt=0.15, gait_stagger_s=0.25, roll=0.15, roll_start_s=0.3,
+            roll_s=0.2)
 """Mutation scale of each `Strategy` parameter (rad or s)."""
 BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], thumb_flex=JOINT_LIMITS["THJ3"],
               thumb_j1=JOINT_LIMITS["THJ1"], thumb_j0=JOINT_LIMITS["THJ0"], thumb_s=(0.3, 3.0),
@@ -102,10 +103,14 @@ BOUNDS = dict(wrist_dev=JOINT_LIMITS["WRJ1"], thumb_opp=JOINT_LIMITS["THJ4"], th
               open_pip=JOINT_LIMITS["FFJ1"], thumb2_opp=JOINT_LIMITS["THJ4"], thumb2_flex=JOINT_LIMITS["THJ3"],
               close_start_s=(1.2, DEMO_DURATION_S), close_s=(0.2, 1.5), close_mcp=JOINT_LIMITS["FFJ2"],
               close_pip=JOINT_LIMITS["FFJ1"], turn2=(-0.7, 0.7), turn2_start_s=(2.0, 5.0), turn2_s=(0.2, 1.5),
-              gait_tilt=(-0.6, 0.6), gait_stagger_s=(-1.0, 1.0))
+              gait_tilt=(-0.6, 0.6), gait_stagger_s=(-1.0, 1.0), roll=(-0.8, 0.8), roll_start_s=(3.0, 5.5),
+              roll_s=(0.2, 1.0))
 """Range of each parameter: joint limits for angles; the lift and the turn end by 5 s (the demo
 lasts 6 s), and the wrist's target after the turn stays within WRJ1's limits; the second closing
-starts once the fingers have reopened, and a regrasp or closing starting at the demo's end is none."""
+starts once the fingers have reopened, and a regrasp or closing starting at the demo's end is none;
+the roll ends by `ROLL_END_S`."""
+ROLL_END_S = 5.75
+"""Latest end of the roll, s: the success rule wants the tube still over the last 0.25 s."""
 RESTING_HEIGHT_M = 0.025
 """Height of the tube's centre lying on the table (its radius)."""
 
@@ -209,12 +214,13 @@ def rollout_score(result: tuple[pickup.PickupOutcome, float] | None, held: bool 
 
 
 def repaired(values: dict[str, float]) -> Strategy:
-    """The strategy of `values`, clipped into `BOUNDS`: the lift and the turn end by 5 s and the
-    wrist's target after the turn stays within WRJ1's limits."""
+    """The strategy of `values`, clipped into `BOUNDS`: the lift and the turn end by 5 s, the roll
+    by `ROLL_END_S`, and the wrist's target after the turn stays within WRJ1's limits."""
     values = {name: float(np.clip(value, *BOUNDS[name])) for name, value in values.items()}
     values["lift_s"] = min(values["lift_s"], 5.0 - values["lift_start_s"])
     values["turn_s"] = max(BOUNDS["turn_s"][0], min(values["turn_s"], 5.0 - values["turn_start_s"]))
     values["turn_start_s"] = min(values["turn_start_s"], 5.0 - values["turn_s"])
+    values["roll_s"] = max(BOUNDS["roll_s"][0], min(values["roll_s"], ROLL_END_S - values["roll_start_s"]))
     lo, hi = JOINT_LIMITS["WRJ1"]
     values["turn"] = float(np.clip(values["turn"], lo - values["wrist_dev"], hi - values["wrist_dev"]))
     values["close_start_s"] = min(max(values["close_start_s"], values["regrasp_start_s"] + values["regrasp_s"]),

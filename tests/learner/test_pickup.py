@@ -625,6 +625,18 @@ def test_the_refined_63_deg_strategy_holds_the_upper_half_of_its_cell_more_often
     assert later >= 7 and later >= earlier + 3, (later, earlier)
 
 
+def _cell_successes(out, strategy, heading, trials):
+    """Successes of `strategy`'s teleop law on the chosen `trials` of the default study's cell at
+    `heading`, study seed 0, measured as the study measures its cell (`measure_cell` with `only`)."""
+    from adroit_learner_node.generalize import study as st
+
+    settings = st.StudySettings(out=out, seed=0, trials=100, workers=1)
+    condition = [round(a) for a in st.Study(settings).angles].index(round(heading))
+    cell = st.measure_cell(settings, condition, strategy, only=trials)
+    assert cell.heading_deg == heading and len(cell.rows["fig12c_start"]) == len(trials)
+    return sum(bool(r["success"]) for r in cell.rows["fig12c_start"])
+
+
 def test_the_63_deg_strategy_with_its_roll_succeeds_on_more_of_its_cells_trials_than_without(tmp_path):
     """`PRACTISED`'s +63° strategy is the fourteenth round's (docs/strategies/plus63_round14.json) with
     a roll after the lift (`Strategy.roll`, docs/pickup.md, sixteenth round), which leaves the tube
@@ -636,21 +648,14 @@ def test_the_63_deg_strategy_with_its_roll_succeeds_on_more_of_its_cells_trials_
     import dataclasses
 
     from adroit_learner_node.demo.operator import STRATEGIES
-    from adroit_learner_node.generalize import study as st
 
     rolled = dict(STRATEGIES)[63.0]
     before = _kept_strategy("plus63_round14")
     assert dataclasses.replace(rolled, roll=0.0, roll_start_s=before.roll_start_s, roll_s=before.roll_s) == before
     assert rolled.roll < 0.0
-    chosen, c08 = [12, 32, 46, 58, 63, 80, 97], 8
-
-    def successes(strategy, name):
-        settings = st.StudySettings(out=tmp_path / name, seed=0, trials=100, workers=1)
-        cell = st.measure_cell(settings, c08, strategy, only=chosen)
-        assert cell.heading_deg == 63.0 and len(cell.rows["fig12c_start"]) == len(chosen)
-        return sum(bool(r["success"]) for r in cell.rows["fig12c_start"])
-
-    later, earlier = successes(rolled, "rolled"), successes(before, "before")
+    chosen = [12, 32, 46, 58, 63, 80, 97]
+    later, earlier = (_cell_successes(tmp_path / name, strategy, 63.0, chosen)
+                      for name, strategy in (("rolled", rolled), ("before", before)))
     assert later >= 5 and later >= earlier + 4, (later, earlier)
 
 
@@ -672,14 +677,8 @@ def test_the_refined_45_deg_strategy_succeeds_on_more_of_its_cells_trials_than_t
     changed = {f.name for f in dataclasses.fields(refined) if getattr(refined, f.name) != getattr(before, f.name)}
     assert changed == {"turn", "turn_s"} and before.turn < refined.turn < 0.0 and refined.turn_s > before.turn_s
     differing, c07 = [53, 54, 64, 70, 71, 72, 91], 7
-
-    def successes(strategy, name):
-        settings = st.StudySettings(out=tmp_path / name, seed=0, trials=100, workers=1)
-        cell = st.measure_cell(settings, c07, strategy, only=differing)
-        assert cell.heading_deg == 45.0 and len(cell.rows["fig12c_start"]) == len(differing)
-        return sum(bool(r["success"]) for r in cell.rows["fig12c_start"])
-
-    later, earlier = successes(refined, "refined"), successes(before, "before")
+    later, earlier = (_cell_successes(tmp_path / name, strategy, 45.0, differing)
+                      for name, strategy in (("refined", refined), ("before", before)))
     assert later >= 5 and later >= earlier + 3, (later, earlier)
     with pytest.raises(ValueError, match="only: trial indices must be in 0..99"):
         st.measure_cell(st.StudySettings(out=tmp_path / "bad", seed=0, trials=100, workers=1), c07, refined,

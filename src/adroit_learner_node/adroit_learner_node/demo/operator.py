@@ -39,8 +39,9 @@ at 15 deg) and the strategies of `PRACTISED`, found by search at -81, -63, -45,
 -27, -9, 9, 27, 45, 63 and 81 deg (those at -81, -63 and -45 grasp with the wrist turned clockwise
 and turn the tube back while lifting; the one at 45 also cups the little finger's
 metacarpal; those at 63 and 81 regrasp, phase 6, those at 45 and 81 curl their fingers in
-a gait, `Strategy.gait_stagger_s`, and the one at 63 rolls the tube in the hand, phase 7); a heading gets the strategy practised nearest to it, a tube
-having no front (89 deg is 8 deg from 81 and 10 from -81). All but those at -9 and 9 were
+a gait, `Strategy.gait_stagger_s`, and the one at 63 rolls the tube in the hand, phase 7); a
+heading gets the strategy practised nearest to it, a tube having no front (89 deg is 8 deg
+from 81 and 10 from -81). All but those at -9 and 9 were
 last searched for robustness over their whole +-9 deg cell (docs/pickup.md, fifth, seventh,
 eighth, ninth and twelfth rounds; the one at 63 refined in the fourteenth by the cell measure
 itself, ``practice --method cell``, and given its roll in the sixteenth).

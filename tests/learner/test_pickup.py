@@ -517,8 +517,8 @@ def test_a_finger_gait_curls_the_fingers_one_after_another_and_is_none_by_defaul
 
 def test_a_roll_turns_the_fingers_targets_against_each_other_after_the_grasp_and_is_none_by_default():
     """`Strategy.roll` adds `roll` times each finger's `GAIT_RANK` to its J2 and J1 targets, ramped
-    from `roll_start_s` over `roll_s`, and moves nothing else; a strategy without it is the same
-    strategy; the search keeps the roll's end within `ROLL_END_S`."""
+    from `roll_start_s` over `roll_s`, and moves nothing else; it is 0 by default; the search keeps
+    the roll's end within `ROLL_END_S`."""
     import dataclasses
 
     from adroit_learner_node.demo import practice
@@ -639,8 +639,8 @@ def _cell_successes(out, strategy, heading, trials):
 
 def test_the_63_deg_strategy_with_its_roll_succeeds_on_more_of_its_cells_trials_than_without(tmp_path):
     """`PRACTISED`'s +63° strategy is the fourteenth round's (docs/strategies/plus63_round14.json) with
-    a roll after the lift (`Strategy.roll`, docs/pickup.md, sixteenth round), which leaves the tube
-    7°–16° off x instead of 18°–23°. Over the 100 trials of its cell with study seed 0 it succeeds in
+    a roll after the lift (`Strategy.roll`, docs/pickup.md, sixteenth round), which turns the tube,
+    left 18°–23° off x by the wrist at its limit, further toward x. Over the 100 trials of its cell with study seed 0 it succeeds in
     86, the fourteenth round's in 56, and in none of the 100 does only the old one succeed. Measured on
     7 of the 30 where only the new one succeeds, as the study measures its cell (`measure_cell` with
     `only`), the new one succeeds in all 7 and the old one in none on the machine it was found on;

@@ -98,7 +98,8 @@ def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float],
         f"{study.s.trials} headings uniform over ±{study.s.span_deg / 2:g}° (the same headings and initial-state "
         "seeds for every policy); black lines mark the conditions. Success is the paper's rule for these "
         "figures (section 8.1: stationary, both ends lifted, along x; ours: within 20° of x); the second "
-        "column counts a tube lifted and held at any angle, section 7.1's \"lifted\".\n\n" + "\n\n".join(text) + "\n\n" + table)
+        "column counts a tube lifted and held at any angle, section 7.1's \"lifted\".\n\n"
+        + "\n\n".join(text) + "\n\n" + table)
     return rates, held
 
 
@@ -246,7 +247,7 @@ def write_report(study: Study) -> dict:
         **{f"{n.name}_success": globals_[n.name] for n in study.s.networks},
         "best_local_success": globals_["best_local"], "best_local_condition": best,
         "lifted_any_angle_success": {("nearest_neighbor" if k == "nearest_neighbour" else k) + "_success": v
-                               for k, v in held.items()},
+                                     for k, v in held.items()},
         "paper": {"nearest_neighbor_success": PAPER_NEAREST, "nn_blind_touch_success": 0.74},
         "conditions_deg": study.angles,
         "demo_neighbourhood_success": cond["fig12a_demo"], "local_neighbourhood_success": cond["fig12b_local"],

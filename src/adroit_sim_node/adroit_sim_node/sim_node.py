@@ -8,7 +8,9 @@ subscription, the reset service and, in realtime, the pacing timer.
   /clock) before it answers. A reliable volatile writer drops what it publishes
   before it has matched a reader, so the reset first waits, at most
   ``reset_match_timeout_s``, until every subscriber the graph knows of each sensor
-  topic (and at least one of joint_states) is matched; a controller started just
+  topic (and at least one of joint_states) is matched and, if the subscribers changed
+  since the last reset, have stayed the same for `RESET_SETTLE_S` (a participant's
+  readers are discovered one after another); a controller started just
   before the first reset then gets that frame. The response names any topic still
   unmatched; each accepted valve command advances exactly
   `PHYSICS_STEPS_PER_CONTROL` physics steps and publishes the next frame. Sim time
@@ -63,6 +65,10 @@ MAX_CATCH_UP_S = 0.1
 """Realtime: most physics time stepped in one timer tick; beyond it the sim slips (counted)."""
 DIAGNOSTICS_PERIOD_S = 1.0
 EVENT_REPORT_MIN_INTERVAL_S = 0.2
+RESET_SETTLE_S = 0.2
+"""Lockstep reset: after the subscribers seen change, how long they must stay the same before
+frame 0 goes out. A participant's readers are discovered one after another, so a reset that
+finds the first matched may not yet see the rest."""
 
 
 @dataclass
@@ -92,6 +98,7 @@ class SimNode(Node):
         self._lock = threading.Lock()
         self._draw = 0
         self._waited_out: dict[str, int] = {}  # topic -> subscriber count a reset waited out
+        self._seen_at_reset: tuple[tuple[int, int], ...] = ()  # `_subscribers()` at the last reset
         self._last_event: str = ""
         self._last_level = DiagnosticStatus.OK
         self._last_report = 0.0
@@ -212,13 +219,27 @@ class SimNode(Node):
                 out[pub.topic_name] = wanted
         return out
 
+    def _subscribers(self) -> tuple[tuple[int, int], ...]:
+        """(subscribers the graph shows, matched subscribers) of each sensor topic."""
+        return tuple((self.count_subscribers(pub.topic_name), pub.get_subscription_count())
+                     for pub in self._sensor_publishers())
+
     def _wait_matched(self) -> list[str]:
-        """Lockstep: wait, at most reset_match_timeout_s, for `_unmatched` to empty; returns what is left."""
+        """Lockstep: wait, at most reset_match_timeout_s, for `_unmatched` to empty and, if the
+        subscribers changed since the last reset, for them to stay the same for `RESET_SETTLE_S`;
+        returns what is left unmatched."""
         deadline = time.monotonic() + self.params.value(names.PARAM_RESET_MATCH_TIMEOUT)
+        seen, since = self._subscribers(), time.monotonic()
+        settling = seen != self._seen_at_reset
         unmatched = self._unmatched()
-        while unmatched and time.monotonic() < deadline:
+        while time.monotonic() < deadline and (
+                unmatched or (settling and time.monotonic() - since < RESET_SETTLE_S)):
             time.sleep(0.01)
+            now = self._subscribers()
+            if now != seen:
+                seen, since, settling = now, time.monotonic(), True
             unmatched = self._unmatched()
+        self._seen_at_reset = seen
         if unmatched:
             self._waited_out.update(unmatched)
             self.get_logger().warning(f"reset: publishing frame 0 unmatched on {sorted(unmatched)}; "

@@ -272,6 +272,39 @@ def test_coordinate_search_keeps_a_move_only_if_the_confirming_score_agrees():
     assert unconfirmed.lift > FRONT.lift  # without the confirmation the decoy is taken
 
 
+def test_coordinate_search_does_not_score_a_candidate_that_plays_as_the_current_strategy():
+    """A phase's timing does nothing while its amount is 0: from `FRONT` (no roll, no turn) the
+    candidates moving `roll_start_s`, `roll_s` or `turn_s` give the operator the same glove angles at
+    every frame (`plays_alike`), so they are not scored and the report says so, while `roll`'s
+    are; once the roll is there its timing's candidates are scored. Without the check
+    (`alike=None`) every candidate is scored, as before it."""
+    import dataclasses
+
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import FRONT
+
+    rolled = dataclasses.replace(FRONT, roll=-0.3)
+    assert practice.plays_alike(FRONT, dataclasses.replace(FRONT, roll_start_s=4.0, roll_s=0.8, turn_s=0.5))
+    assert not practice.plays_alike(rolled, dataclasses.replace(rolled, roll_start_s=4.0))
+    assert not practice.plays_alike(FRONT, rolled)
+    names = ("roll", "roll_start_s", "roll_s", "turn_s")
+    for start, expected in ((FRONT, {"roll": 4}), (rolled, {"roll": 4, "roll_start_s": 4, "roll_s": 4})):
+        scored, lines = [], []
+
+        def score(s):
+            scored.append(next((k for k in names if getattr(s, k) != getattr(start, k)), None))
+            return 0.0
+
+        best, _ = practice.coordinate_search(score, start, names, report=lines.append, start_score=0.0)
+        assert best == start
+        assert {k: scored.count(k) for k in set(scored)} == expected
+        assert sum("4 playing as the current strategy, not scored" in line for line in lines) == 4 - len(expected)
+    everything = []
+    practice.coordinate_search(lambda s: everything.append(s) or 0.0, FRONT, names, report=lambda _: None,
+                               start_score=0.0, alike=None)
+    assert len(everything) == 4 * len(names)
+
+
 def test_practice_cell_method_scores_candidates_by_the_cell_measure_and_writes_the_best(tmp_path, capsys):
     """``--method cell`` scores each candidate by `measure_cell` (two trials of study seed 3 here, one
     parameter, one step) and confirms a winner on study seed 4's: the start's scores are the cell

@@ -45,7 +45,9 @@ the candidates move it by ``--steps`` times its `STEP` (-1, -0.5, 0.5, 1), each 
 its teleop law's success over the study condition's cell of ``--heading`` (100 trials as the
 study's, on study seed ``--study-seed``), and the best candidate replaces the current strategy
 if it succeeds more often, there and on the cell trials of study seed ``--confirm-seed`` (4;
-``--no-confirm``: on the search's trials alone); ``--budget`` passes over the parameters. The
+``--no-confirm``: on the search's trials alone); ``--budget`` passes over the parameters. A
+candidate that plays exactly as the current strategy (`plays_alike`: a roll's timing while the
+roll is 0) is not scored. The
 confirmation is there because the best of some 70 candidates on the same 100 trials is partly
 the luckiest on them: at -81 deg a pass without it went from 74 to 83 % on seed 3, and the result
 succeeded in 81 / 80 / 78 % of the cells of seeds 0 / 1 / 2 against the practised strategy's
@@ -356,14 +358,25 @@ def cma_search(score, start: Strategy, generations: int, popsize: int = 16, sigm
     return best, best_score
 
 
+def plays_alike(a: Strategy, b: Strategy) -> bool:
+    """True if the two strategies give the operator the same glove angles at every frame of the
+    demonstration (`ScriptedOperator.glove_at_step`), so that everything played from them is the
+    same: a phase's timing while its amount is 0 (`roll_start_s` with no `roll`, the turn's with
+    no `turn`), or the regrasp's targets while it starts at the demo's end."""
+    one, other = ScriptedOperator(0.0, strategy=a), ScriptedOperator(0.0, strategy=b)
+    return all(np.array_equal(one.glove_at_step(k), other.glove_at_step(k)) for k in range(one.steps + 1))
+
+
 def coordinate_search(score, start: Strategy, params=tuple(STEP), steps=(-1.0, -0.5, 0.5, 1.0), passes: int = 1,
                       report=print, keep=None, start_score: float | None = None,
-                      confirm=None) -> tuple[Strategy, float]:
+                      confirm=None, alike=plays_alike) -> tuple[Strategy, float]:
     """Maximise `score(strategy)` one parameter at a time: for each of `params` in turn, the
     candidates move it by each of `steps` times its `STEP` (`repaired` into `BOUNDS`; a move the
-    repair undoes is not tried), and the best candidate replaces the current strategy if it scores
-    strictly higher (ties keep the current one). `passes` rounds over `params`. `keep(strategy,
-    score)`, if given, is called with each new best. Returns the best strategy and its score.
+    repair undoes is not tried, nor one that `alike(candidate, current)` says plays the same, by
+    default `plays_alike`: its score could only be the current one's), and the best candidate
+    replaces the current strategy if it scores strictly higher (ties keep the current one).
+    `passes` rounds over `params`. `keep(strategy, score)`, if given, is called with each new
+    best. Returns the best strategy and its score.
 
     `confirm`, if given, is a second score on other data (`cell_scorer` on another study seed's
     trials): the best of many candidates on one set of trials is partly the luckiest on those
@@ -384,8 +397,11 @@ def coordinate_search(score, start: Strategy, params=tuple(STEP), steps=(-1.0, -
                 c = repaired({**dataclasses.asdict(best), name: here + m * STEP[name]})
                 if c != best:
                     candidates.setdefault(getattr(c, name), c)
-            scored = [(value, c, score(c)) for value, c in sorted(candidates.items())]
-            report(f"pass {n}, {name} from {here:.4f}: " + ", ".join(f"{v:.4f} {sc:.3f}" for v, _, sc in scored))
+            live = {v: c for v, c in candidates.items() if alike is None or not alike(c, best)}
+            scored = [(value, c, score(c)) for value, c in sorted(live.items())]
+            unplayed = len(candidates) - len(live)
+            report(f"pass {n}, {name} from {here:.4f}: " + ", ".join(f"{v:.4f} {sc:.3f}" for v, _, sc in scored)
+                   + (f" ({unplayed} playing as the current strategy, not scored)" if unplayed else ""))
             if scored:
                 value, c, sc = max(scored, key=lambda t: t[2])
                 if sc > best_score:

@@ -70,7 +70,19 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
                        "fig19_nn_small.png", "fig20_nn_proprio.png", "fig22_cross_validation.png",
                        "training.png", "caveat_randomised_hand.png"}
     assert {p.name for p in (out / "tables").glob("*.md")} == {
-        "conditions.md", "global_policies.md", "training.md", "cross_validation.md", "caveat.md"}
+        "conditions.md", "global_policies.md", "training.md", "cross_validation.md", "caveat.md", "comparisons.md"}
+    # Each rate on random orientations has its interval, and the paired comparisons are the
+    # differences of the summary's rates, trial by trial.
+    from adroit_learner_node.generalize.report import COMPARISONS
+
+    for key, (lo, hi) in summary["success_interval_95"].items():
+        assert lo <= summary[key] <= hi, key
+    assert [(c["first"], c["second"]) for c in summary["paired_comparisons"]] == [(a, b) for a, b, _ in COMPARISONS]
+    for c in summary["paired_comparisons"]:
+        rate = {name: summary[("nearest_neighbor" if name == "nearest_neighbour" else name) + "_success"]
+                for name in (c["first"], c["second"])}
+        assert c["difference"] == pytest.approx(rate[c["first"]] - rate[c["second"]]), c
+        assert c["only_first"] - c["only_second"] == round(c["difference"] * c["trials"]) and c["trials"] == 2
     report = (out / "report.md").read_text()
     assert all(f"figures/{name}" in report for name in figures) and "90.8 %" in report and "74 %" in report
     for i in range(2):

@@ -14,11 +14,20 @@ import json
 import numpy as np
 
 from adroit_learner_node.generalize import figures as fg
+from adroit_learner_node.generalize import stats
 from adroit_learner_node.generalize.study import PAPER_NEAREST, Study, atomic_text, named_conditions
 
 
 ISSUE_TARGETS = {"nn_blind_touch": ">= 74 %, aiming >= 90 %", "nn_small": "clearly below nn_blind_touch"}
 """The issue's targets for the networks, by name."""
+COMPARISONS = (("nearest_neighbour", "best_local", "a single local policy against the switch over all of them "
+                "(target: well below)"),
+               ("nn_blind_touch", "nn_small", "the paper's 6x150 against its 4x80, the same inputs (target: the small "
+                "one clearly below)"),
+               ("nearest_neighbour", "nn_blind_touch", "the blind network against the controllers it imitates"),
+               ("nn_full", "nn_blind_touch", "what the tube's pose adds to a network"),
+               ("nn_blind_touch", "nn_proprio", "what touch adds (paper figure 20)"))
+"""Paired comparisons on random orientations: (first, second, what it asks)."""
 
 
 def _label(study: Study, i: int) -> str:
@@ -75,22 +84,23 @@ def _c(cost: float | None) -> str:
     return "—" if cost is None else f"{cost:.3g}"
 
 
-def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float], dict[str, float]]:
-    """Figures 15 and 17-20 on random orientations; returns (success, lifted and held) by policy name."""
+def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float], dict[str, float], dict]:
+    """Figures 15 and 17-20 on random orientations; returns (success, lifted and held, 95 % interval
+    of the success) by policy name."""
     out, span = study.out, (-study.s.span_deg / 2, study.s.span_deg / 2)
     entries = [("nearest_neighbour", "15", "nearest neighbour (full state: tube orientation)", PAPER_NEAREST,
                 "90.8 %")]
     entries += [(n.name, n.paper_figure, f"{n.hidden_layers}x{n.width}, inputs {study.selector(n)}", n.paper_success,
                  n.paper_note) for n in study.s.networks]
-    rates, held, rows, text = {}, {}, [], []
+    rates, held, ci, rows, text = {}, {}, {}, [], []
     for name, fig, what, paper, note in entries:
         res = study.results("random", name)
-        rates[name], held[name] = fg.rate(res), fg.held_rate(res)
+        rates[name], held[name], ci[name] = fg.rate(res), fg.held_rate(res), stats.rows_interval(res)
         path = out / "figures" / f"fig{fig}_{name}.png"
         fg.plot_map_grid([(what, res, study.angles)], path, f"Fig. {fig}: {name} on random orientations", span)
-        rows.append([f"fig. {fig}", name, what, fg.pct(rates[name]), fg.pct(held[name]), note])
+        rows.append([f"fig. {fig}", name, what, fg.pct(rates[name]), _ci(ci[name]), fg.pct(held[name]), note])
         text.append(f"![](figures/{path.name})")
-    table = fg.markdown_table(["paper figure", "policy", "what", "ours (random orientations)",
+    table = fg.markdown_table(["paper figure", "policy", "what", "ours (random orientations)", "95 % interval",
                                "ours, lifted and held at any angle", "paper"], rows)
     atomic_text(out / "tables" / "global_policies.md", table)
     sections.append(
@@ -100,7 +110,37 @@ def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float],
         "figures (section 8.1: stationary, both ends lifted, along x; ours: within 20° of x); the second "
         "column counts a tube lifted and held at any angle, section 7.1's \"lifted\".\n\n"
         + "\n\n".join(text) + "\n\n" + table)
-    return rates, held
+    return rates, held, ci
+
+
+def _ci(bounds: tuple[float, float]) -> str:
+    return f"{100 * bounds[0]:.0f}–{100 * bounds[1]:.0f} %"
+
+
+def comparisons(study: Study, sections: list[str], best: int) -> list[dict]:
+    """`COMPARISONS` of the policies on random orientations, paired trial by trial (`stats.paired`)."""
+    def rows(name: str) -> list[dict]:
+        if name == "best_local":
+            return study.results("fig14_local_range", f"c{best:02d}")
+        return study.results("random", name)
+
+    names = {"nearest_neighbour", "best_local", *(n.name for n in study.s.networks)}
+    found = [(stats.paired(a, rows(a), b, rows(b)), question) for a, b, question in COMPARISONS
+             if a in names and b in names]
+    table = fg.markdown_table(
+        ["first", "second", "what it asks", "difference", "only the first succeeds", "only the second",
+         "p (exact McNemar)", f"first at {stats.LEVEL:g}"],
+        [[c.first, c.second, q, f"{100 * c.difference:+.0f} points", c.only_first, c.only_second, f"{c.p_value:.2g}",
+          c.verdict] for c, q in found])
+    atomic_text(study.out / "tables" / "comparisons.md", table)
+    sections.append(
+        "## Paired comparisons on random orientations\n\n"
+        f"Every policy above played the same {study.s.trials} headings with the same initial-state seeds (the best "
+        "local policy too, in figure 14), so two policies can be compared trial by trial: the trials where exactly "
+        "one of them succeeds decide (an exact two-sided McNemar test). A rate's 95 % interval over 100 trials reaches "
+        "6 to 10 points either side of it; a paired difference can be told apart with less, and one that is "
+        f"not told apart at {stats.LEVEL:g} is within the luck of these trials.\n\n" + table)
+    return [c.to_dict() for c, _ in found]
 
 
 def training_section(study: Study, sections: list[str]) -> None:
@@ -235,10 +275,12 @@ def write_report(study: Study) -> dict:
     """All figures and tables, report.md and summary.json; returns the summary."""
     sections: list[str] = []
     cond = condition_figures(study, sections)
-    globals_, held = global_figures(study, sections)
+    globals_, held, ci = global_figures(study, sections)
     best = study.best_local()
     globals_["best_local"] = cond["fig14_local_range"][best]
     held["best_local"] = fg.held_rate(study.results("fig14_local_range", f"c{best:02d}"))
+    ci["best_local"] = stats.rows_interval(study.results("fig14_local_range", f"c{best:02d}"))
+    paired = comparisons(study, sections, best)
     training_section(study, sections)
     cv = cross_validation(study, sections, cond["fig14_local_range"], globals_)
     caveat = caveat_section(study, sections, globals_, best)
@@ -248,6 +290,9 @@ def write_report(study: Study) -> dict:
         "best_local_success": globals_["best_local"], "best_local_condition": best,
         "lifted_any_angle_success": {("nearest_neighbor" if k == "nearest_neighbour" else k) + "_success": v
                                      for k, v in held.items()},
+        "success_interval_95": {("nearest_neighbor" if k == "nearest_neighbour" else k) + "_success": list(v)
+                                for k, v in ci.items()},
+        "paired_comparisons": paired,
         "paper": {"nearest_neighbor_success": PAPER_NEAREST, "nn_blind_touch_success": 0.74},
         "conditions_deg": study.angles,
         "demo_neighbourhood_success": cond["fig12a_demo"], "local_neighbourhood_success": cond["fig12b_local"],
@@ -264,16 +309,20 @@ def write_report(study: Study) -> dict:
 def _report_text(study: Study, summary: dict, sections: list[str]) -> str:
     s = study.s
     held = summary["lifted_any_angle_success"]
+    ci = summary["success_interval_95"]
     rows = [["nearest neighbour, random orientations (fig. 15)", fg.pct(summary["nearest_neighbor_success"]),
-             fg.pct(held["nearest_neighbor_success"]), "90.8 %", ">= 90 %"]]
+             _ci(ci["nearest_neighbor_success"]), fg.pct(held["nearest_neighbor_success"]), "90.8 %", ">= 90 %"]]
     rows += [[f"{n.name}: {n.hidden_layers}x{n.width}, inputs {study.selector(n)} (fig. {n.paper_figure})",
-              fg.pct(summary[f"{n.name}_success"]), fg.pct(held[f"{n.name}_success"]), n.paper_note,
-              ISSUE_TARGETS.get(n.name, "")] for n in s.networks]
+              fg.pct(summary[f"{n.name}_success"]), _ci(ci[f"{n.name}_success"]), fg.pct(held[f"{n.name}_success"]),
+              n.paper_note, ISSUE_TARGETS.get(n.name, "")] for n in s.networks]
     rows.append([f"best single local policy, c{summary['best_local_condition']:02d} (fig. 14)",
-                 fg.pct(summary["best_local_success"]), fg.pct(held["best_local_success"]), "well below the networks",
-                 "well below nearest neighbour"])
-    head = fg.markdown_table(["figure", "ours", "ours, lifted and held at any angle", "paper",
+                 fg.pct(summary["best_local_success"]), _ci(ci["best_local_success"]),
+                 fg.pct(held["best_local_success"]), "well below the networks", "well below nearest neighbour"])
+    head = fg.markdown_table(["figure", "ours", "95 % interval", "ours, lifted and held at any angle", "paper",
                               "issue target"], rows)
+    head += "\nPaired on the same trials: " + "; ".join(
+        f"{c['first']} {100 * c['difference']:+.0f} points against {c['second']} (p = {c['p_value']:.2g}, "
+        f"{c['verdict']})" for c in summary["paired_comparisons"]) + ".\n"
     return (f"# Generalisation across tube orientations (paper section 8)\n\n"
             f"{s.conditions} conditions over {s.span_deg:g}° ({', '.join(f'{a:+.0f}°' for a in study.angles)}), "
             f"{s.iterations} iterations of N = {s.samples} per local policy (KL step {s.kl_step:g} per time step, `--kl-step`), {s.trials} trials per evaluation, "

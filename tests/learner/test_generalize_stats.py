@@ -1,0 +1,59 @@
+"""The study's intervals and paired comparisons against their closed forms."""
+
+import math
+
+import pytest
+
+from adroit_learner_node.generalize import stats
+
+
+def _wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
+def test_the_interval_is_wilsons_score_interval():
+    for k, n in ((83, 100), (62, 100), (0, 10), (10, 10), (1, 3)):
+        assert stats.interval(k, n) == pytest.approx(_wilson(k, n), abs=1e-9), (k, n)
+    lo, hi = stats.interval(83, 100)
+    assert lo < 0.83 < hi and stats.interval(830, 1000)[1] - stats.interval(830, 1000)[0] < hi - lo
+    assert stats.interval(0, 0) == (0.0, 1.0)
+    assert stats.rows_interval([{"success": True}] * 3 + [{"success": False}]) == pytest.approx(_wilson(3, 4))
+    with pytest.raises(ValueError, match="successes"):
+        stats.interval(11, 10)
+
+
+def _rows(outcomes):
+    return [{"yaw_deg": 3.0 * i, "seed": 1000 + i, "success": s} for i, s in enumerate(outcomes)]
+
+
+def test_a_paired_comparison_is_the_exact_mcnemar_test_on_the_discordant_trials():
+    """10 trials only the first policy succeeds in, none only the second, 5 both, 5 neither: the
+    two-sided exact p is 2 * 0.5^10; the same counts the other way round are the mirror image; as many
+    discordant trials each way, or none, tell nothing."""
+    a = [True] * 10 + [True] * 5 + [False] * 5
+    b = [False] * 10 + [True] * 5 + [False] * 5
+    c = stats.paired("big", _rows(a), "small", _rows(b))
+    assert (c.trials, c.only_first, c.only_second) == (20, 10, 0)
+    assert c.difference == pytest.approx(0.5) and c.p_value == pytest.approx(2 * 0.5 ** 10)
+    assert c.verdict == "above" and c.to_dict()["verdict"] == "above"
+    back = stats.paired("small", _rows(b), "big", _rows(a))
+    assert back.verdict == "below" and back.p_value == pytest.approx(c.p_value) and back.difference == -0.5
+    even = stats.paired("x", _rows([True, False] * 3), "y", _rows([False, True] * 3))
+    assert (even.only_first, even.only_second, even.p_value, even.verdict) == (3, 3, 1.0, "not told apart")
+    same = stats.paired("x", _rows(a), "y", _rows(a))
+    assert (same.p_value, same.difference, same.verdict) == (1.0, 0.0, "not told apart")
+    # 4 to 0 is not enough at 0.05 (p = 0.125), 6 to 0 is (p = 0.03125).
+    assert stats.paired("x", _rows([True] * 4), "y", _rows([False] * 4)).p_value == pytest.approx(0.125)
+    assert stats.paired("x", _rows([True] * 6), "y", _rows([False] * 6)).verdict == "above"
+
+
+def test_a_comparison_of_policies_that_played_different_trials_is_refused_by_name():
+    rows = _rows([True, False, True])
+    other = [dict(r, seed=r["seed"] + 1) for r in rows]
+    with pytest.raises(ValueError, match="nn_small and nn_blind_touch: expected the same trials"):
+        stats.paired("nn_small", rows, "nn_blind_touch", other)
+    with pytest.raises(ValueError, match="expected the same trials"):
+        stats.paired("x", rows, "y", rows + rows[:1])  # a trial twice

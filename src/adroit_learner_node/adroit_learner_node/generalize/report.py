@@ -137,9 +137,9 @@ def comparisons(study: Study, sections: list[str], best: int) -> list[dict]:
         "## Paired comparisons on random orientations\n\n"
         f"Every policy above played the same {study.s.trials} headings with the same initial-state seeds (the best "
         "local policy too, in figure 14), so two policies can be compared trial by trial: the trials where exactly "
-        "one of them succeeds decide (an exact two-sided McNemar test). A rate's 95 % interval over 100 trials reaches "
-        "6 to 10 points either side of it; a paired difference can be told apart with less, and one that is "
-        f"not told apart at {stats.LEVEL:g} is within the luck of these trials.\n\n" + table)
+        "one of them succeeds decide (an exact two-sided McNemar test). Each rate's own 95 % interval is in the "
+        "table above; a paired difference can be told apart within them, and one that is not told apart at "
+        f"{stats.LEVEL:g} is within the luck of these trials.\n\n" + table)
     return [c.to_dict() for c, _ in found]
 
 

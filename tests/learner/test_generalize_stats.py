@@ -57,3 +57,42 @@ def test_a_comparison_of_policies_that_played_different_trials_is_refused_by_nam
         stats.paired("nn_small", rows, "nn_blind_touch", other)
     with pytest.raises(ValueError, match="expected the same trials"):
         stats.paired("x", rows, "y", rows + rows[:1])  # a trial twice
+
+
+def _study(root, name, outcomes: dict, best=3):
+    """A finished study's files as `stats.study_rows` reads them: summary.json and the trial rows."""
+    import json
+
+    d = root / name
+    (d / "evals" / "random").mkdir(parents=True)
+    (d / "evals" / "fig14_local_range").mkdir(parents=True)
+    (d / "summary.json").write_text(json.dumps({"best_local_condition": best}))
+    for policy, wins in outcomes.items():
+        path = (d / "evals" / "fig14_local_range" / f"c{best:02d}.jsonl" if policy == "best_local"
+                else d / "evals" / "random" / f"{policy}.jsonl")
+        path.write_text("".join(json.dumps(r) + "\n" for r in _rows(wins)))
+    return d
+
+
+def test_studies_pool_their_trials_without_merging_those_that_share_a_heading_and_seed(tmp_path, capsys):
+    """Two studies whose trials have the same headings and seeds (as `_rows` makes them) pool to
+    twice the trials: 3 + 1 of 8 for nearest neighbour, and 2 trials only the blind network
+    succeeds in against none only the small one (p = 0.5, not told apart); the best local policy's
+    rows come from each study's own best condition; a directory that is not a finished study is
+    refused by name."""
+    from adroit_learner_node.generalize import stats
+
+    a = _study(tmp_path, "a", {"nearest_neighbour": [True, True, True, False], "nn_blind_touch": [True] * 4,
+                                "nn_small": [True, True, False, False], "best_local": [False] * 4})
+    b = _study(tmp_path, "b", {"nearest_neighbour": [True, False, False, False], "nn_blind_touch": [True] * 4,
+                                "nn_small": [True, True, True, True], "best_local": [False] * 4}, best=7)
+    rows = stats.pooled([stats.study_rows(a)["nn_small"], stats.study_rows(b)["nn_small"]])
+    assert len({stats.trial_key(r) for r in rows}) == 8
+    assert stats.main([str(a), str(b)]) == 0
+    out = capsys.readouterr().out
+    assert "nearest_neighbour     4 of    8   50.0 %" in out and "(by study: 75 / 25 %)" in out
+    assert "nn_blind_touch against nn_small: +25.0 points, 2 trials only the first" in out
+    assert "p = 0.5: not told apart" in out
+    assert "nearest_neighbour against best_local: +50.0 points, 4 trials only the first" in out
+    with pytest.raises(SystemExit, match="nowhere: not a finished generalisation study"):
+        stats.main([str(a), str(tmp_path / "nowhere")])

@@ -9,11 +9,18 @@ the same initial-state seeds, so two policies' outcomes are paired, and the
 exact McNemar test (a two-sided binomial test on the trials where exactly one of
 them succeeds) says whether their difference is more than the luck of those
 trials.
+
+Over several studies (``adroit generalize --seed S``) the same figures pool their trials:
+
+    python -m adroit_learner_node.generalize.stats runs/generalize runs/seed1 runs/seed2
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Sequence
 
 from scipy import stats
@@ -68,9 +75,16 @@ class Paired:
         return {**asdict(self), "verdict": self.verdict}
 
 
-def trial_key(row: dict) -> tuple[float, int]:
-    """What makes two policies' trials the same trial: the heading and the initial-state seed."""
-    return float(row["yaw_deg"]), int(row["seed"])
+def trial_key(row: dict) -> tuple[int, float, int]:
+    """What makes two policies' trials the same trial: the study (`pooled`), the heading and the
+    initial-state seed."""
+    return int(row.get("study", 0)), float(row["yaw_deg"]), int(row["seed"])
+
+
+def pooled(studies: Sequence[Sequence[dict]]) -> list[dict]:
+    """One policy's trial rows from several studies as one set, each row tagged with its study's
+    index so that `trial_key` tells the studies' trials apart."""
+    return [dict(r, study=i) for i, rows in enumerate(studies) for r in rows]
 
 
 def paired(first: str, first_rows: Sequence[dict], second: str, second_rows: Sequence[dict]) -> Paired:
@@ -87,3 +101,53 @@ def paired(first: str, first_rows: Sequence[dict], second: str, second_rows: Seq
     p = float(stats.binomtest(only_first, discordant, 0.5).pvalue) if discordant else 1.0
     n = len(a)
     return Paired(first, second, n, only_first, only_second, (only_first - only_second) / n if n else 0.0, min(p, 1.0))
+
+
+def study_rows(study: Path) -> dict[str, list[dict]]:
+    """A finished study's trial rows on random orientations, by policy name (the best local policy's
+    from figure 14); SystemExit naming what is missing."""
+    try:
+        summary = json.loads((study / "summary.json").read_text())
+        best = int(summary["best_local_condition"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SystemExit(f"{study}: not a finished generalisation study (its summary.json: {exc})") from exc
+    files = {p.stem: p for p in sorted((study / "evals" / "random").glob("*.jsonl"))}
+    files["best_local"] = study / "evals" / "fig14_local_range" / f"c{best:02d}.jsonl"
+    rows = {}
+    for name, path in files.items():
+        try:
+            rows[name] = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        except (OSError, ValueError) as exc:
+            raise SystemExit(f"{study}: cannot read {path.relative_to(study)} ({exc})") from exc
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    from adroit_learner_node.generalize.report import COMPARISONS
+
+    parser = argparse.ArgumentParser(
+        prog="python -m adroit_learner_node.generalize.stats",
+        description="Success on random orientations with 95 %% intervals, and the report's paired comparisons, "
+                    "pooled over finished generalisation studies (for instance --seed 0, 1 and 2).")
+    parser.add_argument("studies", nargs="+", type=Path, help="study directories (adroit generalize --out)")
+    args = parser.parse_args(argv)
+    each = [study_rows(d) for d in args.studies]
+    names = [n for n in each[0] if all(n in rows for rows in each)]
+    print(f"{len(args.studies)} studies: " + ", ".join(str(d) for d in args.studies))
+    rows = {n: pooled([r[n] for r in each]) for n in names}
+    for n in names:
+        k = sum(bool(r["success"]) for r in rows[n])
+        lo, hi = interval(k, len(rows[n]))
+        per = " / ".join(f"{100 * sum(bool(x['success']) for x in r[n]) / max(len(r[n]), 1):.0f}" for r in each)
+        print(f"{n:18s} {k:4d} of {len(rows[n]):4d}  {100 * k / len(rows[n]):5.1f} %  95 % interval "
+              f"{100 * lo:5.1f}-{100 * hi:5.1f} %  (by study: {per} %)")
+    for a, b, question in COMPARISONS:
+        if a in rows and b in rows:
+            c = paired(a, rows[a], b, rows[b])
+            print(f"{a} against {b}: {100 * c.difference:+.1f} points, {c.only_first} trials only the first succeeds "
+                  f"in and {c.only_second} only the second, p = {c.p_value:.2g}: {c.verdict} — {question}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -84,21 +84,20 @@ def _c(cost: float | None) -> str:
     return "—" if cost is None else f"{cost:.3g}"
 
 
-def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float], dict[str, float], dict]:
-    """Figures 15 and 17-20 on random orientations; returns (success, lifted and held, 95 % interval
-    of the success) by policy name."""
+def global_figures(study: Study, sections: list[str], random: dict[str, list[dict]]) -> None:
+    """Figures 15 and 17-20 from `random`, the trial rows on random orientations by policy name."""
     out, span = study.out, (-study.s.span_deg / 2, study.s.span_deg / 2)
     entries = [("nearest_neighbour", "15", "nearest neighbour (full state: tube orientation)", PAPER_NEAREST,
                 "90.8 %")]
     entries += [(n.name, n.paper_figure, f"{n.hidden_layers}x{n.width}, inputs {study.selector(n)}", n.paper_success,
                  n.paper_note) for n in study.s.networks]
-    rates, held, ci, rows, text = {}, {}, {}, [], []
+    rows, text = [], []
     for name, fig, what, paper, note in entries:
-        res = study.results("random", name)
-        rates[name], held[name], ci[name] = fg.rate(res), fg.held_rate(res), stats.rows_interval(res)
+        res = random[name]
         path = out / "figures" / f"fig{fig}_{name}.png"
         fg.plot_map_grid([(what, res, study.angles)], path, f"Fig. {fig}: {name} on random orientations", span)
-        rows.append([f"fig. {fig}", name, what, fg.pct(rates[name]), _ci(ci[name]), fg.pct(held[name]), note])
+        rows.append([f"fig. {fig}", name, what, fg.pct(fg.rate(res)), _ci(stats.rows_interval(res)),
+                     fg.pct(fg.held_rate(res)), note])
         text.append(f"![](figures/{path.name})")
     table = fg.markdown_table(["paper figure", "policy", "what", "ours (random orientations)", "95 % interval",
                                "ours, lifted and held at any angle", "paper"], rows)
@@ -110,23 +109,29 @@ def global_figures(study: Study, sections: list[str]) -> tuple[dict[str, float],
         "figures (section 8.1: stationary, both ends lifted, along x; ours: within 20° of x); the second "
         "column counts a tube lifted and held at any angle, section 7.1's \"lifted\".\n\n"
         + "\n\n".join(text) + "\n\n" + table)
-    return rates, held, ci
+
+
+def random_results(study: Study) -> dict[str, list[dict]]:
+    """Trial rows on random orientations by policy name: nearest neighbour, the networks, and the
+    best local policy (its figure 14 rows: the same headings and seeds)."""
+    names = ["nearest_neighbour", *(n.name for n in study.s.networks)]
+    return {**{name: study.results("random", name) for name in names},
+            "best_local": study.results("fig14_local_range", f"c{study.best_local():02d}")}
+
+
+def _summary_key(name: str) -> str:
+    """`summary.json`'s key of a policy's success ("nearest_neighbor_success", "nn_full_success", ...)."""
+    return ("nearest_neighbor" if name == "nearest_neighbour" else name) + "_success"
 
 
 def _ci(bounds: tuple[float, float]) -> str:
     return f"{100 * bounds[0]:.0f}–{100 * bounds[1]:.0f} %"
 
 
-def comparisons(study: Study, sections: list[str], best: int) -> list[dict]:
-    """`COMPARISONS` of the policies on random orientations, paired trial by trial (`stats.paired`)."""
-    def rows(name: str) -> list[dict]:
-        if name == "best_local":
-            return study.results("fig14_local_range", f"c{best:02d}")
-        return study.results("random", name)
-
-    names = {"nearest_neighbour", "best_local", *(n.name for n in study.s.networks)}
-    found = [(stats.paired(a, rows(a), b, rows(b)), question) for a, b, question in COMPARISONS
-             if a in names and b in names]
+def comparisons(study: Study, sections: list[str], random: dict[str, list[dict]]) -> list[dict]:
+    """`COMPARISONS` of the policies in `random` (`random_results`), paired trial by trial (`stats.paired`)."""
+    found = [(stats.paired(a, random[a], b, random[b]), question) for a, b, question in COMPARISONS
+             if a in random and b in random]
     table = fg.markdown_table(
         ["first", "second", "what it asks", "difference", "only the first succeeds", "only the second",
          "p (exact McNemar)", f"first at {stats.LEVEL:g}"],
@@ -275,12 +280,13 @@ def write_report(study: Study) -> dict:
     """All figures and tables, report.md and summary.json; returns the summary."""
     sections: list[str] = []
     cond = condition_figures(study, sections)
-    globals_, held, ci = global_figures(study, sections)
+    random = random_results(study)
+    global_figures(study, sections, random)
     best = study.best_local()
-    globals_["best_local"] = cond["fig14_local_range"][best]
-    held["best_local"] = fg.held_rate(study.results("fig14_local_range", f"c{best:02d}"))
-    ci["best_local"] = stats.rows_interval(study.results("fig14_local_range", f"c{best:02d}"))
-    paired = comparisons(study, sections, best)
+    globals_ = {name: fg.rate(rows) for name, rows in random.items()}
+    held = {name: fg.held_rate(rows) for name, rows in random.items()}
+    ci = {name: stats.rows_interval(rows) for name, rows in random.items()}
+    paired = comparisons(study, sections, random)
     training_section(study, sections)
     cv = cross_validation(study, sections, cond["fig14_local_range"], globals_)
     caveat = caveat_section(study, sections, globals_, best)
@@ -288,10 +294,8 @@ def write_report(study: Study) -> dict:
         "nearest_neighbor_success": globals_["nearest_neighbour"],
         **{f"{n.name}_success": globals_[n.name] for n in study.s.networks},
         "best_local_success": globals_["best_local"], "best_local_condition": best,
-        "lifted_any_angle_success": {("nearest_neighbor" if k == "nearest_neighbour" else k) + "_success": v
-                                     for k, v in held.items()},
-        "success_interval_95": {("nearest_neighbor" if k == "nearest_neighbour" else k) + "_success": list(v)
-                                for k, v in ci.items()},
+        "lifted_any_angle_success": {_summary_key(k): v for k, v in held.items()},
+        "success_interval_95": {_summary_key(k): list(v) for k, v in ci.items()},
         "paired_comparisons": paired,
         "paper": {"nearest_neighbor_success": PAPER_NEAREST, "nn_blind_touch_success": 0.74},
         "conditions_deg": study.angles,

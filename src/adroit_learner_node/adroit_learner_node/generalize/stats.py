@@ -106,6 +106,8 @@ def paired(first: str, first_rows: Sequence[dict], second: str, second_rows: Seq
 def study_rows(study: Path) -> dict[str, list[dict]]:
     """A finished study's trial rows on random orientations, by policy name (the best local policy's
     from figure 14); SystemExit naming what is missing."""
+    from adroit_learner_node.generalize.study import read_jsonl
+
     try:
         summary = json.loads((study / "summary.json").read_text())
         best = int(summary["best_local_condition"])
@@ -116,7 +118,7 @@ def study_rows(study: Path) -> dict[str, list[dict]]:
     rows = {}
     for name, path in files.items():
         try:
-            rows[name] = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+            rows[name] = read_jsonl(path)
         except (OSError, ValueError) as exc:
             raise SystemExit(f"{study}: cannot read {path.relative_to(study)} ({exc})") from exc
     return rows

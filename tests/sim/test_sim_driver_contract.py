@@ -1,6 +1,7 @@
 """The HandDriver contract, written once and run against every driver (mujoco and mock)."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -74,9 +75,18 @@ def test_bad_commands_raise_and_out_of_range_is_clipped(driver_name):
         driver.write(np.zeros(39))
     with pytest.raises(ValueError, match="non-finite"):
         driver.write(np.full(40, np.nan))
+    for bad in (np.nan, np.inf, -np.inf):
+        one = np.zeros(40)
+        one[17] = bad
+        with pytest.raises(ValueError, match="non-finite"):
+            driver.write(one)
     u = np.zeros(40)
     u[:3] = [1.5, -7.0, 0.5]
     assert driver.write(u) == 2
+    # finite values whose sum overflows to infinity are clipped, not refused as non-finite
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert driver.write(np.full(40, 1.7e308)) == 40
 
 
 def test_step_advances_time_exactly(driver_name):

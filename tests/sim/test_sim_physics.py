@@ -1,5 +1,7 @@
 """MuJoCo-only behaviour: gravity orientation, instability detection, pre-tension."""
 
+import warnings
+
 import mujoco
 import numpy as np
 import pytest
@@ -59,6 +61,17 @@ def test_instability_is_detected():
     driver.reset(scenes.InitialState())
     driver.step(5)
     assert np.isfinite(driver.read().q).all()
+
+
+def test_a_finite_state_whose_sum_overflows_is_not_taken_for_divergence():
+    driver = make()
+    driver.data.qvel[:2] = 1.7e308  # finite; their sum is not
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # and no overflow warning either
+        driver._check_stable()
+    driver.data.qvel[1] = np.inf
+    with pytest.raises(SimulationUnstable, match="diverged"):
+        driver._check_stable()
 
 
 def test_marker_estimate_matches_the_true_pose_and_twist():

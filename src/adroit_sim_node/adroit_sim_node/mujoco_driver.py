@@ -20,6 +20,7 @@ from adroit_sim_node.driver import (
     HandDriver,
     HandReading,
     SimulationUnstable,
+    all_finite,
     measure,
 )
 from adroit_sim_node.model import (
@@ -176,7 +177,7 @@ class MujocoDriver(HandDriver):
     def _check_stable(self) -> None:
         d = self.data
         # warning.number is one array over all warning kinds: a cheap check per period
-        if not d.warning.number.any() and np.isfinite(d.qvel).all() and np.isfinite(d.qpos).all():
+        if not d.warning.number.any() and all_finite(d.qvel) and all_finite(d.qpos):
             return
         warned = [mujoco.mjtWarning(i).name for i, n in enumerate(d.warning.number) if n]
         raise SimulationUnstable(

@@ -137,12 +137,15 @@ class Pneumatics:
         afterwards `pressure_kpa` is the exact pressure at the end of step n.
         """
         p0 = self.pressure_kpa
+        gap = p0 - self._target
+        decay = self._decay(n)  # rows k = 1..n; the first n - 1 are exactly _decay(n - 1)
         series = np.empty((n, N_CYLINDERS))
         series[0] = p0
         if n > 1:
-            series[1:] = self._target + (p0 - self._target) * self._decay(n - 1)
-        self.pressure_kpa = self._target + (p0 - self._target) * self._decay(n)[-1]
-        return series * self._force_per_kpa
+            np.add(self._target, gap * decay[:-1], out=series[1:])
+        self.pressure_kpa = self._target + gap * decay[-1]
+        series *= self._force_per_kpa
+        return series
 
     def rate_kpa_s(self) -> np.ndarray:
         """(40,) dp/dt at the current pressure and command, kPa/s."""

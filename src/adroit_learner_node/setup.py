@@ -14,7 +14,7 @@ setup(
         (f"share/{PACKAGE}/launch", ["launch/learn.launch.xml"]),
         # pip ignores setup.cfg's install_scripts; ship the executables here so
         # that `ros2 run` finds them in lib/<pkg> in a venv too.
-        (f"lib/{PACKAGE}", ["scripts/learner", "scripts/adroit"]),
+        (f"lib/{PACKAGE}", ["scripts/learner", "scripts/operator", "scripts/adroit"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "learner = adroit_learner_node.learner_node:main",
+            "operator = adroit_learner_node.demo.operator_node:main",
             "adroit = adroit_learner_node.cli:main",
         ],
     },

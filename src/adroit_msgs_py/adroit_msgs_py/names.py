@@ -41,7 +41,7 @@ WORLD_FRAME = "world"
 EXECUTABLES = {
     "adroit_sim_node": ("sim",),
     "adroit_policy_node": ("policy", "teleop"),
-    "adroit_learner_node": ("learner",),
+    "adroit_learner_node": ("learner", "operator"),
 }
 
 # Parameters shared by more than one node.

@@ -1,6 +1,6 @@
 """The scripted operator as a ROS node: glove joint angles on ``glove/joint_states``.
 
-    python -m adroit_learner_node.demo.operator_node --ros-args -r __ns:=/adroit \\
+    ros2 run adroit_learner_node operator --ros-args -r __ns:=/adroit \\
         -p object_yaw_rad:=0.0 -p timing:=lockstep
 
 It plays `ScriptedOperator` (sensor_msgs/JointState, the hand's joint names,
@@ -128,7 +128,7 @@ class OperatorNode(Node):
 
 
 def main(args=None) -> int:
-    """`python -m adroit_learner_node.demo.operator_node` (see adroit_msgs_py.node_main)."""
+    """`ros2 run adroit_learner_node operator` (see adroit_msgs_py.node_main)."""
     return run_node(OperatorNode, args)
 
 

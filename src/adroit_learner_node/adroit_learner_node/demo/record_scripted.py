@@ -22,8 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -32,7 +30,7 @@ from adroit_msgs_py import names, qos
 from adroit_learner_node.demo.operator import CONTROL_PERIOD_S, ScriptedOperator, pickup_sim_params
 from adroit_learner_node.demo.loader import TIMING_KEY
 from adroit_learner_node.demo.replay import OPERATOR_KEY, STEPS_KEY, YAW_KEY
-from adroit_learner_node.launcher import Graph, GraphError, NodeProcess, ros_arg_value
+from adroit_learner_node.launcher import Graph, GraphError
 from adroit_learner_node.sample_source import parameter_msgs
 
 READY_TIMEOUT_S = 60.0
@@ -41,21 +39,6 @@ STALL_S = 20.0
 """Wall time without a new frame after which the recording is given up (a lost message stalls lockstep)."""
 INIT_SEED = 0
 """The sim's ``initial_state.seed`` for the recorded episode (the in-process default too)."""
-
-
-class ModuleNodeProcess(NodeProcess):
-    """A node run as ``python -m MODULE`` (for nodes without an installed executable)."""
-
-    def __init__(self, module: str, namespace: str, params: dict, log_path: Path):
-        self.label = f"{namespace}/{module.rsplit('.', 1)[-1]}"
-        self.log_path = log_path
-        cmd = [sys.executable, "-m", module, "--ros-args", "-r", f"__ns:={namespace}"]
-        for name, value in params.items():
-            cmd += ["-p", f"{name}:={ros_arg_value(value)}"]
-        log_path.parent.mkdir(parents=True, exist_ok=True)
-        self._log = open(log_path, "ab")
-        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True,
-                                     env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
 def add_scripted_arguments(parser: argparse.ArgumentParser) -> None:
@@ -70,10 +53,7 @@ def start_graph(graph: Graph, namespace: str, yaw_rad: float, timing: str) -> No
     """Sim (pickup, tube at `yaw_rad`), teleop and scripted operator in `namespace`."""
     graph.start("adroit_sim_node", "sim", namespace, {names.PARAM_TIMING: timing, **pickup_sim_params(yaw_rad)})
     graph.start("adroit_policy_node", "teleop", namespace, {names.PARAM_TIMING: timing})
-    tag = namespace.strip("/").replace("/", "_") or "root"
-    graph.processes.append(ModuleNodeProcess(
-        "adroit_learner_node.demo.operator_node", namespace,
-        {"object_yaw_rad": yaw_rad, names.PARAM_TIMING: timing}, graph.log_dir / f"{tag}_operator.log"))
+    graph.start("adroit_learner_node", "operator", namespace, {"object_yaw_rad": yaw_rad, names.PARAM_TIMING: timing})
 
 
 def run_scripted_record(args) -> int:

@@ -5,7 +5,7 @@ import pytest
 
 from adroit_msgs_py import layout
 from adroit_msgs_py.state import assemble_state
-from adroit_msgs_py.geometry import quat_to_rotvec, rotvec_to_quat, quat_from_x_axis, yaw_of_x_axis
+from adroit_msgs_py.geometry import cross3, quat_to_rotvec, rotvec_to_quat, quat_from_x_axis, yaw_of_x_axis
 
 
 def test_names_and_sizes_of_the_hand():
@@ -61,3 +61,13 @@ def test_rotation_helpers_agree():
     yaw = 0.7
     q = quat_from_x_axis([np.cos(yaw), np.sin(yaw), 0.0])
     assert yaw_of_x_axis(q) == pytest.approx(yaw)
+
+
+def test_cross3_is_np_cross_bit_for_bit():
+    """The sim's marker estimate uses cross3 for speed; its frames must not change by a bit."""
+    rng = np.random.default_rng(3)
+    cases = [(rng.normal(size=3) * 10.0 ** rng.uniform(-9, 9), rng.normal(size=3)) for _ in range(2000)]
+    cases += [(np.array([1.0, 0.0, 0.0]), np.array([-0.0, -0.5, 0.25])), (np.zeros(3), -np.ones(3))]
+    for a, b in cases:
+        got, want = cross3(a, b), np.cross(a, b)
+        assert got.tobytes() == want.tobytes(), (a, b)  # tobytes: equal signs of zero too

@@ -9,6 +9,14 @@ from __future__ import annotations
 import numpy as np
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors: `np.cross`'s products and differences, bit for bit, without
+    its general-shape handling (which costs some 40 us a call, once per sim frame)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def quat_to_rotvec(quat_wxyz: np.ndarray) -> np.ndarray:
     """Rotation vector (3,) of a unit quaternion (4,), choosing the angle in [0, pi]."""
     q = np.asarray(quat_wxyz, dtype=np.float64)
@@ -44,7 +52,7 @@ def quat_from_x_axis(direction: np.ndarray) -> np.ndarray:
     c = float(np.dot(x, d))
     if c < -1.0 + 1e-12:
         return np.array([0.0, 0.0, 0.0, 1.0])
-    axis = np.cross(x, d)
+    axis = cross3(x, d)
     q = np.array([1.0 + c, *axis])
     return q / np.linalg.norm(q)
 

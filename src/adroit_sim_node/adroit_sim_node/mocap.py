@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from adroit_msgs_py.geometry import quat_from_x_axis
+from adroit_msgs_py.geometry import cross3, quat_from_x_axis
 
 
 @dataclass(frozen=True)
@@ -86,5 +86,5 @@ def estimate_object(markers: np.ndarray, marker_vel: np.ndarray) -> ObjectEstima
         pos=0.5 * (markers[0] + markers[1]),
         quat_wxyz=quat_from_x_axis(axis),
         linvel=0.5 * (marker_vel[0] + marker_vel[1]),
-        angvel=np.cross(axis, dvel) / float(axis @ axis),
+        angvel=cross3(axis, dvel) / float(axis @ axis),
     )

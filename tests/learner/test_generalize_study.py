@@ -230,6 +230,30 @@ def test_cli_registers_generalize(capsys):
     assert "--span-deg" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("option, value", [
+    ("--conditions", "0"), ("--span-deg", "500"), ("--span-deg", "nan"), ("--trials", "0"), ("--iterations", "-3"),
+    ("--workers", "0"), ("--seed", "-1"), ("--max-epochs", "0"), ("--horizon", "0"), ("--nn-ensemble", "0"),
+])
+def test_a_bad_setting_is_refused_by_name_before_anything_is_written(tmp_path, capsys, option, value):
+    from adroit_learner_node.cli import main
+
+    out = tmp_path / "study"
+    assert main(["generalize", "--out", str(out), option, value]) == 2
+    err = capsys.readouterr().err
+    assert option in err and value in err and "StudySettings(" not in err, err
+    assert not out.exists()
+
+
+def test_an_out_that_is_a_file_is_refused_by_name(tmp_path, capsys):
+    from adroit_learner_node.cli import main
+
+    out = tmp_path / "study"
+    out.write_text("not a study")
+    assert main(["generalize", "--out", str(out), "--conditions", "2", "--trials", "2"]) == 2
+    assert f"--out {out}: exists and is not a directory" in capsys.readouterr().err
+    assert out.read_text() == "not a study"
+
+
 def test_the_papers_rule_counts_a_lifted_held_tube_at_any_angle():
     from adroit_learner_node.generalize.figures import held_rate, rate
 

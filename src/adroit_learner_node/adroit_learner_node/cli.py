@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return {"learn": run_learn, "demo": run_demo, "evaluate": run_evaluate,
                 "study": run_study, "generalize": run_generalize}[args.command](args)
-    except (ValueError, FileExistsError) as exc:
+    except (ValueError, FileExistsError, NotADirectoryError) as exc:
         print(f"adroit {args.command}: {exc}", file=sys.stderr)
         return 2
 

@@ -170,10 +170,17 @@ class StudySettings:
     resume: bool = field(default=False, compare=False)
 
     def __post_init__(self) -> None:
-        if not (1 <= self.conditions <= 100 and 0 < self.span_deg <= 180):
-            raise ValueError(f"--conditions in 1..100 and --span-deg in (0, 180] expected, got {self}")
-        if min(self.iterations, self.samples, self.trials, self.nn_samples) < 1 or not 0 <= self.seed < 1000:
-            raise ValueError("--iterations, --samples, --trials, --nn-samples >= 1 and 0 <= --seed < 1000 expected")
+        if not 1 <= self.conditions <= 100:
+            raise ValueError(f"--conditions: expected 1..100, got {self.conditions}")
+        if not (math.isfinite(self.span_deg) and 0 < self.span_deg <= 180):
+            raise ValueError(f"--span-deg: expected a value in (0, 180], got {self.span_deg}")
+        for name in ("iterations", "samples", "trials", "nn_samples", "max_epochs", "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')}: expected >= 1, got {getattr(self, name)}")
+        if not 0 <= self.seed < 1000:
+            raise ValueError(f"--seed: expected 0..999, got {self.seed}")
+        if self.horizon is not None and self.horizon < 1:
+            raise ValueError(f"--horizon: expected >= 1 steps, got {self.horizon}")
         if self.network_samples not in NETWORK_SAMPLES:
             raise ValueError(f"--network-samples: expected one of {NETWORK_SAMPLES}, got {self.network_samples!r}")
         if not (math.isfinite(self.nn_noise_scale) and self.nn_noise_scale >= 0):
@@ -450,6 +457,8 @@ class Study:
 
     # set-up
     def prepare(self) -> None:
+        if self.out.exists() and not self.out.is_dir():
+            raise NotADirectoryError(f"--out {self.out}: exists and is not a directory")
         info = self.out / "study.json"
         if info.exists():
             if not self.s.resume:

@@ -91,3 +91,15 @@ def test_learn_attaches_to_a_running_graph(tmp_path, domain_id, launch):
     assert json.loads((out / "run.json").read_text())["yaw_spread_deg"] == 5.0
     # Only the learner was started by the command: its logs directory holds the learner's log alone.
     assert sorted(p.name for p in (out / "logs").iterdir()) == ["adroit_learner.log"]
+
+
+@pytest.mark.parametrize("option, value", [("--iterations", "0"), ("--samples", "0"), ("--workers", "0"),
+                                           ("--yaw-spread-deg", "-1"), ("--yaw-spread-deg", "nan")])
+def test_a_bad_learning_setting_is_refused_by_name_before_any_node_starts(tmp_path, capsys, option, value):
+    from adroit_learner_node.cli import main
+
+    out = tmp_path / "run"
+    assert main(["learn", "positioning", "--out", str(out), option, value]) == 2
+    err = capsys.readouterr().err
+    assert option in err and value in err, err
+    assert not out.exists()

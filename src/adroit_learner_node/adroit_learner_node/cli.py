@@ -16,6 +16,7 @@ uses the sims and controllers already running (realtime or hardware).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import threading
@@ -129,7 +130,13 @@ def run_learn(args) -> int:
         args.variant = args.variant or ("demo" if args.demo else "scratch")
     elif args.demo:
         raise ValueError("--demo: only the pickup task learns from a demonstration")
-    args.iterations = args.iterations or (10 if args.task == "pickup" else 15)
+    if args.iterations is None:
+        args.iterations = 10 if args.task == "pickup" else 15
+    for option, value in (("--iterations", args.iterations), ("--samples", args.samples), ("--workers", args.workers)):
+        if value < 1:
+            raise ValueError(f"{option}: expected >= 1, got {value}")
+    if not (math.isfinite(args.yaw_spread_deg) and 0 <= args.yaw_spread_deg <= 90):
+        raise ValueError(f"--yaw-spread-deg: expected a value in [0, 90], got {args.yaw_spread_deg}")
     task = make_task(args.task, args.variant, **options)
     out = args.out or Path("runs") / f"{task.name}-{task.variant}"
     out.mkdir(parents=True, exist_ok=True)

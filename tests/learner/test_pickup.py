@@ -738,3 +738,13 @@ def test_each_later_45_deg_strategy_grasps_where_the_one_before_it_fails(better,
 
     assert successes(later, 45.0) == successes(before, 45.0) == 2
     assert successes(later, heading) == 2 and successes(before, heading) == 0
+
+
+@pytest.mark.parametrize("angle", ["400", "-181", "nan"])
+def test_a_scripted_recording_at_an_impossible_heading_is_refused_before_any_node_starts(tmp_path, capsys, angle):
+    from adroit_learner_node.cli import main
+
+    out = tmp_path / "demo.mcap"
+    assert main(["demo", "record", "--operator", "scripted", "--angle", angle, "--out", str(out)]) == 2
+    assert f"--angle: expected a tube heading in [-180, 180] deg, got {float(angle)}" in capsys.readouterr().err
+    assert not out.exists() and not (tmp_path / "demo_logs").exists()

@@ -68,6 +68,9 @@ def run_scripted_record(args) -> int:
     if args.out.exists():
         print(f"{args.out} exists; choose another --out", file=sys.stderr)
         return 2
+    if not (math.isfinite(args.angle) and -180.0 <= args.angle <= 180.0):
+        print(f"--angle: expected a tube heading in [-180, 180] deg, got {args.angle}", file=sys.stderr)
+        return 2
     yaw = math.radians(args.angle)
     steps = ScriptedOperator(yaw).steps
     custom = {bag.NAMESPACE_KEY: args.namespace, YAW_KEY: repr(yaw), STEPS_KEY: str(steps),

@@ -11,7 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/launch", ["launch/learn.launch.xml"]),
+        (f"share/{PACKAGE}/launch", ["launch/learn.launch.xml", "launch/demo.launch.xml"]),
         # pip ignores setup.cfg's install_scripts; ship the executables here so
         # that `ros2 run` finds them in lib/<pkg> in a venv too.
         (f"lib/{PACKAGE}", ["scripts/learner", "scripts/operator", "scripts/adroit"]),

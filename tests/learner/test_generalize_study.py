@@ -49,7 +49,7 @@ def reduced(tmp_path, **changes) -> StudySettings:
     """Two conditions, one short iteration, a few trials, tiny networks: the default code path, small."""
     nets = tuple(replace(n, hidden_layers=2, width=16) for n in NETWORKS)
     base = StudySettings(out=tmp_path / "study", conditions=2, span_deg=30.0, iterations=1, samples=2, trials=2,
-                         cv_trials=1, nn_samples=2, horizon=30, networks=nets, max_epochs=2, workers=2)
+                         cv_trials=1, nn_samples=2, horizon=30, networks=nets, max_epochs=2, workers=2, videos=1)
     return replace(base, **changes)
 
 
@@ -85,6 +85,14 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
         assert c["only_first"] - c["only_second"] == round(c["difference"] * c["trials"]) and c["trials"] == 2
     report = (out / "report.md").read_text()
     assert all(f"figures/{name}" in report for name in figures) and "90.8 %" in report and "74 %" in report
+    # One rollout video per policy on the same trial, linked from the report, whose re-run ends
+    # as its evaluation did (the same machine: the same episode, bit for bit).
+    videos = summary["rollout_videos"]
+    assert [v["policy"] for v in videos] == ["nearest_neighbour", "nn_blind_touch"]
+    assert videos[0]["trial"] == videos[1]["trial"]
+    for v in videos:
+        assert (out / v["file"]).stat().st_size > 1000 and f"({v['file']})" in report
+        assert v["replayed_success"] == v["success"]
     for i in range(2):
         for name in ("demo.npz", "replay.npz", "start.npz", "local.npz", "samples.npz", "run/checkpoint.npz"):
             assert (out / "conditions" / f"c{i:02d}" / name).exists(), name
@@ -233,6 +241,7 @@ def test_cli_registers_generalize(capsys):
 @pytest.mark.parametrize("option, value", [
     ("--conditions", "0"), ("--span-deg", "500"), ("--span-deg", "nan"), ("--trials", "0"), ("--iterations", "-3"),
     ("--workers", "0"), ("--seed", "-1"), ("--max-epochs", "0"), ("--horizon", "0"), ("--nn-ensemble", "0"),
+    ("--videos", "5"),
 ])
 def test_a_bad_setting_is_refused_by_name_before_anything_is_written(tmp_path, capsys, option, value):
     from adroit_learner_node.cli import main

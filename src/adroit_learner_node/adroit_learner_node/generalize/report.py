@@ -111,6 +111,67 @@ def global_figures(study: Study, sections: list[str], random: dict[str, list[dic
         + "\n\n".join(text) + "\n\n" + table)
 
 
+VIDEO_POLICIES = ("nearest_neighbour", "nn_blind_touch")
+"""The policies whose rollouts the report shows as videos, side by side on the same trials."""
+
+
+def rollout_videos(study: Study, sections: list[str], random: dict[str, list[dict]]) -> list[dict]:
+    """Videos of evaluated trials: `VIDEO_POLICIES` on the random-orientation trials nearest the first
+    `StudySettings.videos` named conditions' headings, the same trials for each.
+
+    Each episode is run again from its trial's spec in this process (`trials.trial_states`) and
+    rendered; its outcome is recorded beside the evaluation's, which it equals on the machine that
+    ran the study. Videos already in ``videos/`` are kept (a resumed study renders only new ones).
+    Returns one record per video.
+    """
+    from dataclasses import fields
+
+    from adroit_learner_node.generalize import trials as tr
+    from adroit_msgs_py.layout import HAND_OBJECT
+    from adroit_sim_node.render import render_states
+
+    names = [n for n in VIDEO_POLICIES if n in random]
+    if study.s.videos == 0 or not names or not random[names[0]]:
+        return []
+    rows0 = random[names[0]]
+    targets = [study.angles[i] for i in named_conditions(study.s.conditions)][:study.s.videos]
+    picks = sorted({min(range(len(rows0)), key=lambda k: abs(rows0[k]["yaw_deg"] - a)) for a in targets},
+                   key=lambda k: rows0[k]["yaw_deg"])
+    spec_fields = [f.name for f in fields(tr.TrialSpec)]
+    videos, lines = [], []
+    (study.out / "videos").mkdir(exist_ok=True)
+    for k in picks:
+        cells = []
+        for name in names:
+            row = random[name][k]
+            if (row["yaw_deg"], row["seed"]) != (rows0[k]["yaw_deg"], rows0[k]["seed"]):
+                raise AssertionError(f"random trial {k}: {name} and {names[0]} played different trials")
+            path = study.out / "videos" / f"{name}_trial{k:03d}_{row['yaw_deg']:+.0f}deg.mp4"
+            record_path = path.with_suffix(".json")
+            if not (path.exists() and record_path.exists()):
+                spec = tr.TrialSpec(**{**{f: row[f] for f in spec_fields}, "policy": str(study.net_policy(name))})
+                again, states = tr.trial_states(spec)
+                part = path.with_name(path.stem + ".part.mp4")
+                render_states(states, HAND_OBJECT, "pickup", part)
+                part.replace(path)
+                atomic_text(record_path, json.dumps({"replayed_success": bool(again["success"])}) + "\n")
+            replayed = json.loads(record_path.read_text())["replayed_success"]
+            videos.append({"policy": name, "trial": k, "yaw_deg": row["yaw_deg"], "success": bool(row["success"]),
+                           "replayed_success": replayed, "file": f"videos/{path.name}"})
+            verdict = "picked up" if row["success"] else "failed"
+            if replayed != bool(row["success"]):
+                verdict += f" (re-run: {'picked up' if replayed else 'failed'})"
+            cells.append(f"[{verdict}](videos/{path.name})")
+        lines.append([f"{rows0[k]['yaw_deg']:+.1f}° (trial {k})", *cells])
+    table = fg.markdown_table(["tube heading", *names], lines)
+    sections.append(
+        "## Rollouts (videos)\n\n"
+        f"{' and '.join(names)} on the same random-orientation trials, those nearest the headings of "
+        f"{len(targets)} named conditions; each episode is run again from its trial's spec and rendered "
+        "(6 s at 20 Hz). A re-run that ends otherwise than the evaluation says so in the table.\n\n" + table)
+    return videos
+
+
 def random_results(study: Study) -> dict[str, list[dict]]:
     """Trial rows on random orientations by policy name: nearest neighbour, the networks, and the
     best local policy (its figure 14 rows: the same headings and seeds)."""
@@ -290,6 +351,7 @@ def write_report(study: Study) -> dict:
     training_section(study, sections)
     cv = cross_validation(study, sections, cond["fig14_local_range"], globals_)
     caveat = caveat_section(study, sections, globals_, best)
+    videos = rollout_videos(study, sections, random)
     summary = {
         "nearest_neighbor_success": globals_["nearest_neighbour"],
         **{f"{n.name}_success": globals_[n.name] for n in study.s.networks},
@@ -302,7 +364,7 @@ def write_report(study: Study) -> dict:
         "demo_neighbourhood_success": cond["fig12a_demo"], "local_neighbourhood_success": cond["fig12b_local"],
         "start_neighbourhood_success": cond["fig12c_start"],
         "local_whole_range_success": cond["fig14_local_range"],
-        "cross_validation": cv, "caveat_randomised_hand_success": caveat,
+        "cross_validation": cv, "caveat_randomised_hand_success": caveat, "rollout_videos": videos,
         "settings": study.s.identity(), "stage_wall_s": study.timings,
     }
     atomic_text(study.out / "summary.json", json.dumps(summary, indent=1) + "\n")

@@ -79,7 +79,7 @@ NETWORK_SAMPLES = ("successful", "all")
 
 @dataclass(frozen=True)
 class StudySettings:
-    """Everything the study's results depend on (`workers` and `resume` excepted).
+    """Everything the study's results depend on (`workers`, `resume` and `videos` excepted).
 
     Attributes:
         out: the study directory.
@@ -137,6 +137,9 @@ class StudySettings:
             than two succeed, every episode is used. Measured on the default study:
             no clear difference (docs/generalize.md).
         seed: study seed (0 <= seed < 1000).
+        videos: rollout videos in the report: nearest neighbour and the blind network on the same
+            random-orientation trials, those nearest this many of the named conditions (0 = none;
+            they change no result, so they are not part of the study's identity).
         workers: processes; resume: continue in an existing `out`.
     """
 
@@ -166,6 +169,7 @@ class StudySettings:
     max_epochs: int = 60
     network_samples: str = "all"
     seed: int = 0
+    videos: int = field(default=4, compare=False)
     workers: int = field(default_factory=tr.default_workers, compare=False)
     resume: bool = field(default=False, compare=False)
 
@@ -179,6 +183,8 @@ class StudySettings:
                 raise ValueError(f"--{name.replace('_', '-')}: expected >= 1, got {getattr(self, name)}")
         if not 0 <= self.seed < 1000:
             raise ValueError(f"--seed: expected 0..999, got {self.seed}")
+        if not 0 <= self.videos <= 4:
+            raise ValueError(f"--videos: expected 0..4 (one per named condition), got {self.videos}")
         if self.horizon is not None and self.horizon < 1:
             raise ValueError(f"--horizon: expected >= 1 steps, got {self.horizon}")
         if self.network_samples not in NETWORK_SAMPLES:
@@ -214,7 +220,7 @@ class StudySettings:
 
     def identity(self) -> dict:
         """The settings that the artefacts depend on, as JSON, and the operator's strategies' digest."""
-        d = {k: v for k, v in asdict(self).items() if k not in ("out", "workers", "resume")}
+        d = {k: v for k, v in asdict(self).items() if k not in ("out", "workers", "resume", "videos")}
         d["networks"] = [asdict(n) for n in self.networks]
         d["operator"] = operator_digest()
         return d
@@ -871,6 +877,9 @@ def add_generalize_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default %(default)s)")
     parser.add_argument("--horizon", type=int, default=None, help="episode steps (default: the demonstration's)")
     parser.add_argument("--workers", type=int, default=d.workers, help="processes (default: cores)")
+    parser.add_argument("--videos", type=int, default=d.videos,
+                        help="rollout videos of nearest neighbour and the blind network at this many named "
+                             "conditions' headings, 0 = none (default %(default)s)")
     parser.add_argument("--seed", type=int, default=d.seed)
     parser.add_argument("--resume", action="store_true", help="continue the study in --out")
 

@@ -142,14 +142,25 @@ def _episode(spec: TrialSpec):
 
 def run_trial(spec: TrialSpec) -> dict:
     """One trial; its JSON-able result (the spec, the outcome, ``angle_deg`` the actual initial heading)."""
-    from adroit_learner_node import pickup
     from adroit_learner_node.sample_source import EpisodeError
 
-    row = asdict(spec)
     try:
         sample = _episode(spec)
     except EpisodeError as exc:
-        return {**row, "angle_deg": spec.yaw_deg, "success": False, "error": str(exc), "cost": None}
+        return {**asdict(spec), "angle_deg": spec.yaw_deg, "success": False, "error": str(exc), "cost": None}
+    return _trial_row(spec, sample)
+
+
+def trial_states(spec: TrialSpec) -> tuple[dict, np.ndarray]:
+    """One trial run again in this process: its `run_trial` row and its states (T+1, 100), e.g. to render it."""
+    sample = _episode(spec)
+    return _trial_row(spec, sample), np.asarray(sample.states)
+
+
+def _trial_row(spec: TrialSpec, sample) -> dict:
+    from adroit_learner_node import pickup
+
+    row = asdict(spec)
     yaw0 = math.degrees(pickup.yaw_of(sample.states[0, HAND_OBJECT.slice("obj_rot")]))
     cost = None
     if spec.cost_demo:

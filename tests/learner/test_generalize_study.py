@@ -303,3 +303,19 @@ def test_reduced_study_with_ensembles_deploys_the_mean_of_every_training(tmp_pat
     assert starts == pytest.approx([math.radians(Study(settings).angles[1])] * len(starts), abs=0.03)
     with pytest.raises(ValueError, match="choose one"):
         reduced(tmp_path, nn_ensemble=2, nn_seeds=2)
+
+
+def test_a_machine_that_cannot_render_still_gets_the_report(tmp_path, monkeypatch):
+    """The rollout videos come last and depend on OpenGL; without it the report says so and is whole."""
+    from adroit_sim_node import render
+
+    def no_gl(*args, **kwargs):
+        raise RuntimeError("no OpenGL context")
+
+    monkeypatch.setattr(render, "render_states", no_gl)
+    settings = reduced(tmp_path, nn_ensemble=1)
+    summary = Study(settings).run()
+    report = (settings.out / "report.md").read_text()
+    assert summary["rollout_videos"] == [] and "nearest_neighbor_success" in summary
+    assert "could not be rendered on this machine** (RuntimeError: no OpenGL context)" in report
+    assert not list((settings.out / "videos").glob("*.mp4"))

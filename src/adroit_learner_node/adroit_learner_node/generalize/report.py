@@ -122,13 +122,13 @@ def rollout_videos(study: Study, sections: list[str], random: dict[str, list[dic
     Each episode is run again from its trial's spec in this process (`trials.trial_states`) and
     rendered; its outcome is recorded beside the evaluation's, which it equals on the machine that
     ran the study. Videos already in ``videos/`` are kept (a resumed study renders only new ones).
-    Returns one record per video.
+    A machine that cannot render (no OpenGL) gets the report without the missing videos and a
+    section saying why; nothing else depends on them. Returns one record per video.
     """
     from dataclasses import fields
 
     from adroit_learner_node.generalize import trials as tr
     from adroit_msgs_py.layout import HAND_OBJECT
-    from adroit_sim_node.render import render_states
 
     names = [n for n in VIDEO_POLICIES if n in random]
     if study.s.videos == 0 or not names or not random[names[0]]:
@@ -137,22 +137,35 @@ def rollout_videos(study: Study, sections: list[str], random: dict[str, list[dic
     targets = [study.angles[i] for i in named_conditions(study.s.conditions)][:study.s.videos]
     picks = sorted({min(range(len(rows0)), key=lambda k: abs(rows0[k]["yaw_deg"] - a)) for a in targets},
                    key=lambda k: rows0[k]["yaw_deg"])
+    for k in picks:
+        for name in names:
+            if (random[name][k]["yaw_deg"], random[name][k]["seed"]) != (rows0[k]["yaw_deg"], rows0[k]["seed"]):
+                raise AssertionError(f"random trial {k}: {name} and {names[0]} played different trials")
     spec_fields = [f.name for f in fields(tr.TrialSpec)]
-    videos, lines = [], []
+    videos, lines, failure = [], [], None
     (study.out / "videos").mkdir(exist_ok=True)
     for k in picks:
         cells = []
         for name in names:
             row = random[name][k]
-            if (row["yaw_deg"], row["seed"]) != (rows0[k]["yaw_deg"], rows0[k]["seed"]):
-                raise AssertionError(f"random trial {k}: {name} and {names[0]} played different trials")
             path = study.out / "videos" / f"{name}_trial{k:03d}_{row['yaw_deg']:+.0f}deg.mp4"
             record_path = path.with_suffix(".json")
             if not (path.exists() and record_path.exists()):
+                if failure is not None:
+                    cells.append("not rendered")
+                    continue
                 spec = tr.TrialSpec(**{**{f: row[f] for f in spec_fields}, "policy": str(study.net_policy(name))})
                 again, states = tr.trial_states(spec)
                 part = path.with_name(path.stem + ".part.mp4")
-                render_states(states, HAND_OBJECT, "pickup", part)
+                try:
+                    from adroit_sim_node.render import render_states
+
+                    render_states(states, HAND_OBJECT, "pickup", part)
+                except Exception as exc:  # noqa: BLE001 - no renderer here must not cost the study its report
+                    failure = f"{type(exc).__name__}: {exc}"
+                    part.unlink(missing_ok=True)
+                    cells.append("not rendered")
+                    continue
                 part.replace(path)
                 atomic_text(record_path, json.dumps({"replayed_success": bool(again["success"])}) + "\n")
             replayed = json.loads(record_path.read_text())["replayed_success"]
@@ -164,8 +177,11 @@ def rollout_videos(study: Study, sections: list[str], random: dict[str, list[dic
             cells.append(f"[{verdict}](videos/{path.name})")
         lines.append([f"{rows0[k]['yaw_deg']:+.1f}° (trial {k})", *cells])
     table = fg.markdown_table(["tube heading", *names], lines)
+    missing = ("" if failure is None else
+               f"**Some videos could not be rendered on this machine** ({failure}); every other result is "
+               "unaffected, and `--resume` where MuJoCo can render (`MUJOCO_GL=egl`) adds them.\n\n")
     sections.append(
-        "## Rollouts (videos)\n\n"
+        "## Rollouts (videos)\n\n" + missing +
         f"{' and '.join(names)} on the same random-orientation trials, those nearest the headings of "
         f"{len(targets)} named conditions; each episode is run again from its trial's spec and rendered "
         "(6 s at 20 Hz). A re-run that ends otherwise than the evaluation says so in the table.\n\n" + table)

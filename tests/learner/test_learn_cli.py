@@ -94,7 +94,7 @@ def test_learn_attaches_to_a_running_graph(tmp_path, domain_id, launch):
 
 
 @pytest.mark.parametrize("option, value", [("--iterations", "0"), ("--samples", "0"), ("--workers", "0"),
-                                           ("--yaw-spread-deg", "-1"), ("--yaw-spread-deg", "nan")])
+                                           ("--yaw-spread-deg", "-1"), ("--yaw-spread-deg", "nan"), ("--seed", "-1")])
 def test_a_bad_learning_setting_is_refused_by_name_before_any_node_starts(tmp_path, capsys, option, value):
     from adroit_learner_node.cli import main
 

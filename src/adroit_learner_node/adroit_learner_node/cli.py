@@ -16,7 +16,6 @@ uses the sims and controllers already running (realtime or hardware).
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import threading
@@ -25,6 +24,7 @@ from pathlib import Path
 
 from adroit_msgs_py import names
 from adroit_learner_node.launcher import Graph, GraphError, worker_namespaces
+from adroit_learner_node.run import RunSettings
 from adroit_learner_node.studies import add_study_arguments, run_study
 from adroit_learner_node.generalize.study import add_generalize_arguments, run_generalize
 from adroit_learner_node.tasks import TASKS, make_task
@@ -132,13 +132,15 @@ def run_learn(args) -> int:
         raise ValueError("--demo: only the pickup task learns from a demonstration")
     if args.iterations is None:
         args.iterations = 10 if args.task == "pickup" else 15
-    for option, value in (("--iterations", args.iterations), ("--samples", args.samples), ("--workers", args.workers)):
-        if value < 1:
-            raise ValueError(f"{option}: expected >= 1, got {value}")
-    if not (math.isfinite(args.yaw_spread_deg) and 0 <= args.yaw_spread_deg <= 90):
-        raise ValueError(f"--yaw-spread-deg: expected a value in [0, 90], got {args.yaw_spread_deg}")
+    if args.workers < 1:
+        raise ValueError(f"--workers: expected >= 1, got {args.workers}")
     task = make_task(args.task, args.variant, **options)
     out = args.out or Path("runs") / f"{task.name}-{task.variant}"
+    try:  # the learner node's own check of these values, before any node starts
+        RunSettings(args.iterations, args.samples, args.seed, out, yaw_spread_deg=args.yaw_spread_deg)
+    except ValueError as exc:
+        field, _, rest = str(exc).partition(":")
+        raise ValueError(f"--{field.replace('_', '-')}:{rest}") from exc
     out.mkdir(parents=True, exist_ok=True)
     namespaces = (args.namespaces or [names.DEFAULT_NAMESPACE]) if args.attach else worker_namespaces(args.workers)
     progress = Progress(args.iterations, task.title)

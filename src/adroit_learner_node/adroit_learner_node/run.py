@@ -70,10 +70,12 @@ class RunSettings:
     yaw_spread_deg: float = 0.0
 
     def __post_init__(self) -> None:
+        # Each message starts with the field's name: `adroit learn` turns it into its option's.
         if not (math.isfinite(self.yaw_spread_deg) and 0 <= self.yaw_spread_deg <= 90):
-            raise ValueError(f"yaw_spread_deg: expected 0..90, got {self.yaw_spread_deg}")
-        if self.iterations < 1 or self.samples < 1:
-            raise ValueError(f"iterations and samples: expected >= 1, got {self.iterations}, {self.samples}")
+            raise ValueError(f"yaw_spread_deg: expected a value in [0, 90], got {self.yaw_spread_deg}")
+        for name in ("iterations", "samples"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         if not 0 <= self.seed < 200_000:
             raise ValueError(f"seed: expected 0 <= seed < 200000, got {self.seed}")
 

@@ -125,6 +125,7 @@ def study_rows(study: Path) -> dict[str, list[dict]]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from adroit_learner_node.generalize.figures import rate
     from adroit_learner_node.generalize.report import COMPARISONS
 
     parser = argparse.ArgumentParser(
@@ -139,9 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = {n: pooled([r[n] for r in each]) for n in names}
     for n in names:
         k = sum(bool(r["success"]) for r in rows[n])
-        lo, hi = interval(k, len(rows[n]))
-        per = " / ".join(f"{100 * sum(bool(x['success']) for x in r[n]) / max(len(r[n]), 1):.0f}" for r in each)
-        print(f"{n:18s} {k:4d} of {len(rows[n]):4d}  {100 * k / len(rows[n]):5.1f} %  95 % interval "
+        lo, hi = rows_interval(rows[n])
+        per = " / ".join(f"{100 * rate(r[n]):.0f}" for r in each)
+        print(f"{n:18s} {k:4d} of {len(rows[n]):4d}  {100 * rate(rows[n]):5.1f} %  95 % interval "
               f"{100 * lo:5.1f}-{100 * hi:5.1f} %  (by study: {per} %)")
     for a, b, question in COMPARISONS:
         if a in rows and b in rows:

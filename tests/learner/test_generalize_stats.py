@@ -26,7 +26,7 @@ def test_the_interval_is_wilsons_score_interval():
 
 
 def _rows(outcomes):
-    return [{"yaw_deg": 3.0 * i, "seed": 1000 + i, "success": s} for i, s in enumerate(outcomes)]
+    return [{"yaw_deg": 3.0 * i, "angle_deg": 3.0 * i + 0.1, "seed": 1000 + i, "success": s} for i, s in enumerate(outcomes)]
 
 
 def test_a_paired_comparison_is_the_exact_mcnemar_test_on_the_discordant_trials():
@@ -59,14 +59,16 @@ def test_a_comparison_of_policies_that_played_different_trials_is_refused_by_nam
         stats.paired("x", rows, "y", rows + rows[:1])  # a trial twice
 
 
-def _study(root, name, outcomes: dict, best=3):
-    """A finished study's files as `stats.study_rows` reads them: summary.json and the trial rows."""
+def _study(root, name, outcomes: dict, best=3, conditions=2, span_deg=18.0):
+    """A finished study's files as `stats.study_rows` and `stats.study_cells` read them: summary.json,
+    study.json's conditions and the trial rows."""
     import json
 
     d = root / name
     (d / "evals" / "random").mkdir(parents=True)
     (d / "evals" / "fig14_local_range").mkdir(parents=True)
     (d / "summary.json").write_text(json.dumps({"best_local_condition": best}))
+    (d / "study.json").write_text(json.dumps({"conditions": conditions, "span_deg": span_deg}))
     for policy, wins in outcomes.items():
         path = (d / "evals" / "fig14_local_range" / f"c{best:02d}.jsonl" if policy == "best_local"
                 else d / "evals" / "random" / f"{policy}.jsonl")
@@ -96,3 +98,60 @@ def test_studies_pool_their_trials_without_merging_those_that_share_a_heading_an
     assert "nearest_neighbour against best_local: +50.0 points, 4 trials only the first" in out
     with pytest.raises(SystemExit, match="nowhere: not a finished generalisation study"):
         stats.main([str(a), str(tmp_path / "nowhere")])
+
+
+def test_cells_and_their_parts_split_the_span_at_the_midpoints_between_conditions():
+    """Ten conditions over 180 deg (centres -81 ... +81): a heading belongs to its nearest condition's
+    cell, the cell's halves meet at the condition, and headings at or beyond the span's ends count
+    in the end parts."""
+    from adroit_learner_node.generalize.study import condition_angles
+
+    centres = condition_angles(10, 180.0)
+    for yaw in (-90.0, -85.0, -72.5, -10.0, 44.0, 80.9, 89.9):
+        cell = stats.part_of(yaw, 10, 180.0, 1)
+        assert cell == min(range(10), key=lambda i: abs(centres[i] - yaw)), yaw
+    parts = stats.cell_parts(10, 180.0, 2)
+    assert [(p.condition, p.part, p.lo_deg, p.hi_deg) for p in parts[-2:]] == [(9, 0, 72.0, 81.0), (9, 1, 81.0, 90.0)]
+    assert parts[0].label == "c00 -90 to -81" and stats.part_of(0.0, 10, 180.0, 1) == 5  # a cell holds its low end
+    assert [stats.part_of(y, 10, 180.0, 2) for y in (-95.0, -90.0, -81.0, 80.99, 81.0, 90.0, 95.0)] == [0, 0, 1, 18, 19, 19, 19]
+    rows = [{"yaw_deg": y, "success": s} for y, s in ((-88.0, False), (-80.0, True), (85.0, False), (86.0, False),
+                                                      (75.0, True), (75.5, False))]
+    counts = stats.by_part(rows, 10, 180.0, 2)
+    assert counts[0] == (1, 1) and counts[1] == (0, 1) and counts[18] == (1, 2) and counts[19] == (2, 2)
+    assert sum(t for _, t in counts) == len(rows) and sum(f for f, _ in counts) == 4
+    with pytest.raises(ValueError, match="parts: expected at least 1, got 0"):
+        stats.cell_parts(10, 180.0, 0)
+
+
+def test_the_pooled_failures_are_counted_by_cell_and_drawn(tmp_path, capsys):
+    """Two studies of two conditions over 18 deg (cells -9 ... 0 and 0 ... +9; `_rows` puts the trials
+    at 0, 3, 6 and 9 deg, all in the upper cell): nearest neighbour's 4 failures of 8 are all there,
+    in its upper half with --parts 2 (4.5 deg and up: 3 of 4) and lower half (1 of 4); --figure writes
+    the maps; studies of different conditions are refused, naming them."""
+    from adroit_learner_node.generalize import stats
+
+    a = _study(tmp_path, "a", {"nearest_neighbour": [True, True, True, False], "best_local": [False] * 4})
+    b = _study(tmp_path, "b", {"nearest_neighbour": [True, False, False, False], "best_local": [False] * 4})
+    assert stats.main([str(a), str(b)]) == 0
+    out = capsys.readouterr().out
+    table = out[out.index("cell (deg)"):].splitlines()
+    assert table[0].split() == ["cell", "(deg)", "nearest_neighbour", "best_local"]
+    assert table[1].split() == ["c00", "-9", "to", "+0", "0", "of", "0", "0", "of", "0"]
+    assert table[2].split() == ["c01", "+0", "to", "+9", "4", "of", "8", "8", "of", "8"]
+    figure = tmp_path / "pooled.png"
+    assert stats.main([str(a), str(b), "--parts", "2", "--figure", str(figure)]) == 0
+    out = capsys.readouterr().out
+    table = out[out.index("cell (deg)"):].splitlines()
+    assert [line.split()[:8] for line in table[3:5]] == [["c01", "+0", "to", "+4.5", "1", "of", "4", "4"],
+                                                        ["c01", "+4.5", "to", "+9", "3", "of", "4", "4"]]
+    assert figure.stat().st_size > 10_000 and figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(SystemExit, match="different conditions"):
+        stats.main([str(a), str(_study(tmp_path, "c", {"nearest_neighbour": [True] * 4, "best_local": [True] * 4},
+                                                conditions=3))])
+    with pytest.raises(SystemExit):
+        stats.main([str(a), "--parts", "0"])
+    assert "--parts: expected at least 1, got 0" in capsys.readouterr().err
+    d = _study(tmp_path, "d", {"nearest_neighbour": [True] * 4, "best_local": [True] * 4})
+    (d / "study.json").unlink()
+    with pytest.raises(SystemExit, match="d: cannot read its conditions from study.json"):
+        stats.main([str(a), str(d)])

@@ -13,6 +13,11 @@ trials.
 Over several studies (``adroit generalize --seed S``) the same figures pool their trials:
 
     python -m adroit_learner_node.generalize.stats runs/generalize runs/seed1 runs/seed2
+    python -m adroit_learner_node.generalize.stats ... --parts 2 --figure pooled.png
+
+and say where each policy fails: its failures in each condition's cell (the headings nearest
+that condition, the ones nearest neighbour gives its local policy), or in each of ``--parts``
+equal parts of every cell, and, with ``--figure``, the pooled success maps.
 """
 
 from __future__ import annotations
@@ -124,6 +129,59 @@ def study_rows(study: Path) -> dict[str, list[dict]]:
     return rows
 
 
+def study_cells(study: Path) -> tuple[int, float]:
+    """A study's condition count and span (deg), from its study.json; SystemExit naming what is wrong."""
+    try:
+        settings = json.loads((study / "study.json").read_text())
+        n, span = int(settings["conditions"]), float(settings["span_deg"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SystemExit(f"{study}: cannot read its conditions from study.json ({exc})") from exc
+    if n < 1 or not 0 < span <= 360:
+        raise SystemExit(f"{study}: study.json has conditions {n} and span_deg {span}")
+    return n, span
+
+
+@dataclass(frozen=True)
+class Part:
+    """Part `part` (of `parts`, counted from the low end) of condition `condition`'s cell: the
+    requested headings from `lo_deg` (included) to `hi_deg`."""
+
+    condition: int
+    part: int
+    lo_deg: float
+    hi_deg: float
+
+    @property
+    def label(self) -> str:
+        return f"c{self.condition:02d} {self.lo_deg:+g} to {self.hi_deg:+g}"
+
+
+def cell_parts(n: int, span_deg: float, parts: int) -> list[Part]:
+    """The `parts` equal parts of each of `n` equal cells over [-span/2, span/2], low end first."""
+    if parts < 1:
+        raise ValueError(f"parts: expected at least 1, got {parts}")
+    width = span_deg / n / parts
+    return [Part(i, k, -span_deg / 2 + width * (i * parts + k), -span_deg / 2 + width * (i * parts + k + 1))
+            for i in range(n) for k in range(parts)]
+
+
+def part_of(yaw_deg: float, n: int, span_deg: float, parts: int) -> int:
+    """Index into `cell_parts` of a requested heading: its cell is the nearest condition's (the
+    centres of `study.condition_angles`); a heading outside the span counts in the end part."""
+    j = int((yaw_deg + span_deg / 2) // (span_deg / (n * parts)))
+    return min(max(j, 0), n * parts - 1)
+
+
+def by_part(rows: Sequence[dict], n: int, span_deg: float, parts: int = 1) -> list[tuple[int, int]]:
+    """(failures, trials) of trial rows in each of `cell_parts`, by their requested heading."""
+    counts = [[0, 0] for _ in range(n * parts)]
+    for r in rows:
+        c = counts[part_of(float(r["yaw_deg"]), n, span_deg, parts)]
+        c[0] += not r["success"]
+        c[1] += 1
+    return [(f, t) for f, t in counts]
+
+
 def main(argv: list[str] | None = None) -> int:
     from adroit_learner_node.generalize.figures import rate
     from adroit_learner_node.generalize.report import COMPARISONS
@@ -133,8 +191,18 @@ def main(argv: list[str] | None = None) -> int:
         description="Success on random orientations with 95 %% intervals, and the report's paired comparisons, "
                     "pooled over finished generalisation studies (for instance --seed 0, 1 and 2).")
     parser.add_argument("studies", nargs="+", type=Path, help="study directories (adroit generalize --out)")
+    parser.add_argument("--parts", type=int, default=1,
+                        help="count the failures in this many equal parts of each condition's cell (default 1)")
+    parser.add_argument("--figure", type=Path, help="write the pooled success maps to this PNG")
     args = parser.parse_args(argv)
+    if args.parts < 1:
+        parser.error(f"--parts: expected at least 1, got {args.parts}")
     each = [study_rows(d) for d in args.studies]
+    cells = {d: study_cells(d) for d in args.studies}
+    if len(set(cells.values())) > 1:
+        raise SystemExit("the studies have different conditions (conditions, span_deg): "
+                         + ", ".join(f"{d} {c}" for d, c in cells.items()))
+    conditions, span = cells[args.studies[0]]
     names = [n for n in each[0] if all(n in rows for rows in each)]
     print(f"{len(args.studies)} studies: " + ", ".join(str(d) for d in args.studies))
     rows = {n: pooled([r[n] for r in each]) for n in names}
@@ -149,6 +217,22 @@ def main(argv: list[str] | None = None) -> int:
             c = paired(a, rows[a], b, rows[b])
             print(f"{a} against {b}: {100 * c.difference:+.1f} points, {c.only_first} trials only the first succeeds "
                   f"in and {c.only_second} only the second, p = {c.p_value:.2g}: {c.verdict} — {question}")
+    counts = {name: by_part(rows[name], conditions, span, args.parts) for name in names}
+    print(f"failures of trials by requested heading, in {'the' if args.parts == 1 else f'{args.parts} parts of each'}"
+          f" condition's cell (its headings nearest the condition):")
+    print(f"{'cell (deg)':17s}" + "".join(f"  {name:>18s}" for name in names))
+    for j, part in enumerate(cell_parts(conditions, span, args.parts)):
+        print(f"{part.label:17s}" + "".join(f"  {f'{counts[name][j][0]} of {counts[name][j][1]}':>18s}"
+                                             for name in names))
+    if args.figure:
+        from adroit_learner_node.generalize.figures import plot_map_grid
+        from adroit_learner_node.generalize.study import condition_angles
+
+        marks = condition_angles(conditions, span)
+        plot_map_grid([(name, rows[name], marks) for name in names], args.figure,
+                      f"{len(args.studies)} studies pooled: success (green) and failure (red) by initial heading",
+                      xlim=(-span / 2, span / 2))
+        print(f"wrote {args.figure}")
     return 0
 
 

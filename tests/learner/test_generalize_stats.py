@@ -151,6 +151,9 @@ def test_the_pooled_failures_are_counted_by_cell_and_drawn(tmp_path, capsys):
     with pytest.raises(SystemExit):
         stats.main([str(a), "--parts", "0"])
     assert "--parts: expected at least 1, got 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        stats.main([str(a), "--figure", str(tmp_path / "nowhere" / "f.png")])
+    assert "no directory" in capsys.readouterr().err and not (tmp_path / "nowhere").exists()
     d = _study(tmp_path, "d", {"nearest_neighbour": [True] * 4, "best_local": [True] * 4})
     (d / "study.json").unlink()
     with pytest.raises(SystemExit, match="d: cannot read its conditions from study.json"):

@@ -197,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.parts < 1:
         parser.error(f"--parts: expected at least 1, got {args.parts}")
+    if args.figure and not args.figure.parent.is_dir():
+        parser.error(f"--figure {args.figure}: no directory {args.figure.parent} to write it in")
     each = [study_rows(d) for d in args.studies]
     cells = {d: study_cells(d) for d in args.studies}
     if len(set(cells.values())) > 1:
@@ -218,8 +220,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{a} against {b}: {100 * c.difference:+.1f} points, {c.only_first} trials only the first succeeds "
                   f"in and {c.only_second} only the second, p = {c.p_value:.2g}: {c.verdict} — {question}")
     counts = {name: by_part(rows[name], conditions, span, args.parts) for name in names}
-    print(f"failures of trials by requested heading, in {'the' if args.parts == 1 else f'{args.parts} parts of each'}"
-          f" condition's cell (its headings nearest the condition):")
+    where = "each condition's cell" if args.parts == 1 else f"{args.parts} parts of each condition's cell"
+    print(f"failures of trials by requested heading, in {where} (a cell: the headings nearest its condition):")
     print(f"{'cell (deg)':17s}" + "".join(f"  {name:>18s}" for name in names))
     for j, part in enumerate(cell_parts(conditions, span, args.parts)):
         print(f"{part.label:17s}" + "".join(f"  {f'{counts[name][j][0]} of {counts[name][j][1]}':>18s}"

@@ -70,7 +70,17 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
                        "fig19_nn_small.png", "fig20_nn_proprio.png", "fig22_cross_validation.png",
                        "training.png", "caveat_randomised_hand.png"}
     assert {p.name for p in (out / "tables").glob("*.md")} == {
-        "conditions.md", "global_policies.md", "training.md", "cross_validation.md", "caveat.md", "comparisons.md"}
+        "conditions.md", "global_policies.md", "training.md", "cross_validation.md", "caveat.md", "comparisons.md",
+        "failures_by_cell.md"}
+    # Where each policy fails: its failures and trials in each half of the two cells add up to
+    # its trials on random orientations and its rate's failures.
+    failures = summary["random_failures_by_half_cell"]
+    assert failures["parts"] == [[-15.0, -7.5], [-7.5, 0.0], [0.0, 7.5], [7.5, 15.0]]
+    for name, counts in failures["failures_trials"].items():
+        key = ("nearest_neighbor" if name == "nearest_neighbour" else name) + "_success"
+        assert sum(t for _, t in counts) == settings.trials, name
+        assert sum(f for f, _ in counts) == round((1 - summary[key]) * settings.trials), name
+    assert "Where the policies fail" in (out / "report.md").read_text()
     # Each rate on random orientations has its interval, and the paired comparisons are the
     # differences of the summary's rates, trial by trial.
     from adroit_learner_node.generalize.report import COMPARISONS

@@ -111,6 +111,26 @@ def global_figures(study: Study, sections: list[str], random: dict[str, list[dic
         + "\n\n".join(text) + "\n\n" + table)
 
 
+def failures_by_cell(study: Study, sections: list[str], random: dict[str, list[dict]], parts: int = 2) -> dict:
+    """Each policy's failures on random orientations in each of `parts` equal parts of every
+    condition's cell (`stats.by_part`); returns the summary's record of them."""
+    cells = stats.cell_parts(study.s.conditions, study.s.span_deg, parts)
+    counts = {name: stats.by_part(rows, study.s.conditions, study.s.span_deg, parts) for name, rows in random.items()}
+    table = fg.markdown_table(["headings (deg)", "condition", *random],
+                              [[f"{c.lo_deg:+g} to {c.hi_deg:+g}", f"c{c.condition:02d} ({study.angles[c.condition]:+.0f}°)",
+                                *(f"{counts[name][j][0]} of {counts[name][j][1]}" for name in random)]
+                               for j, c in enumerate(cells)])
+    atomic_text(study.out / "tables" / "failures_by_cell.md", table)
+    sections.append(
+        "## Where the policies fail on random orientations\n\n"
+        f"Failures of the trials above in each {'half' if parts == 2 else f'1/{parts}'} of every condition's cell "
+        "(a cell: the headings nearest its condition, those nearest neighbour gives that condition's local policy), "
+        "by requested heading. Over several studies: `python -m adroit_learner_node.generalize.stats DIR ... "
+        "--parts 2`.\n\n" + table)
+    return {"parts": [[c.lo_deg, c.hi_deg] for c in cells],
+            "failures_trials": {name: [list(c) for c in counts[name]] for name in random}}
+
+
 VIDEO_POLICIES = ("nearest_neighbour", "nn_blind_touch")
 """The policies whose rollouts the report shows as videos, side by side on the same trials."""
 
@@ -364,6 +384,7 @@ def write_report(study: Study) -> dict:
     held = {name: fg.held_rate(rows) for name, rows in random.items()}
     ci = {name: stats.rows_interval(rows) for name, rows in random.items()}
     paired = comparisons(study, sections, random)
+    failures = failures_by_cell(study, sections, random)
     training_section(study, sections)
     cv = cross_validation(study, sections, cond["fig14_local_range"], globals_)
     caveat = caveat_section(study, sections, globals_, best)
@@ -374,7 +395,7 @@ def write_report(study: Study) -> dict:
         "best_local_success": globals_["best_local"], "best_local_condition": best,
         "lifted_any_angle_success": {_summary_key(k): v for k, v in held.items()},
         "success_interval_95": {_summary_key(k): list(v) for k, v in ci.items()},
-        "paired_comparisons": paired,
+        "paired_comparisons": paired, "random_failures_by_half_cell": failures,
         "paper": {"nearest_neighbor_success": PAPER_NEAREST, "nn_blind_touch_success": 0.74},
         "conditions_deg": study.angles,
         "demo_neighbourhood_success": cond["fig12a_demo"], "local_neighbourhood_success": cond["fig12b_local"],

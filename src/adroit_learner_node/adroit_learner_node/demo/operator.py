@@ -242,16 +242,18 @@ PRACTISED: tuple[tuple[float, Strategy], ...] = (
         close_pip=0.6574865898339806, turn2=-0.65, turn2_start_s=4.358745199407875,
         turn2_s=0.7649514176433584, roll=-0.6, roll_start_s=4.55, roll_s=0.5)),
     (81.0, Strategy(
-        wrist_dev=-0.524, thumb_opp=-1.047, thumb_flex=1.309, thumb_j1=0.2946176688533262,
-        thumb_j0=-1.388253990102795, thumb_s=0.3, curl_mcp=0.5886412230660648, curl_pip=0.5283850308114195,
-        curl_start_s=0.0, curl_s=2.1614098171423475, wrist_flex=0.611, spread=-0.3,
-        lift=-0.6031555713682396, lift_start_s=4.0, lift_s=1.0, turn=0.0, turn_start_s=2.0, turn_s=0.3,
-        lf_cup=0.3948218792734282, regrasp_start_s=2.355800264520275, regrasp_s=1.3627258868824195,
-        open_mcp=0.6776864310960296, open_pip=0.21097397909463322, thumb2_opp=0.3831231703165762,
-        thumb2_flex=0.0, close_start_s=4.760512260946675, close_s=1.337094725813433,
-        close_mcp=0.7220123720435985, close_pip=0.8463355628330148, turn2=-0.6955288746978219,
-        turn2_start_s=4.241785747922552, turn2_s=0.610885148811009, gait_tilt=-0.10566745690501991,
-        gait_stagger_s=0.43867025361248363)),
+        wrist_dev=-0.524, thumb_opp=-0.2627526867843255, thumb_flex=1.0295405115686234,
+        thumb_j1=-0.061755624507694756, thumb_j0=-1.3231226625628532, thumb_s=0.47072748591964786,
+        curl_mcp=0.13191488172745366, curl_pip=0.4876595622796427, curl_start_s=0.02239186383330638,
+        curl_s=1.5188115730389897, wrist_flex=0.3894268507495241, spread=-0.3, lift=-0.7003088507422218,
+        lift_start_s=4.0, lift_s=0.5, turn=0.33580671745844726, turn_start_s=2.0, turn_s=0.5413505201437986,
+        lf_cup=0.2268122503722004, regrasp_start_s=1.016328241565054, regrasp_s=1.5,
+        open_mcp=0.815255034283722, open_pip=0.14394742737883165, thumb2_opp=0.15311872107800953,
+        thumb2_flex=0.0, close_start_s=5.298341278911137, close_s=0.8073101193374126,
+        close_mcp=0.9320873970685875, close_pip=0.7734142338479493, turn2=-0.7,
+        turn2_start_s=4.700748877794889, turn2_s=0.3817609285520178, gait_tilt=-0.1746677016580564,
+        gait_stagger_s=1.0, roll=-0.41500515345008787, roll_start_s=4.309195802517328,
+        roll_s=0.7899243052032671)),
 )
 """Strategies practised at other headings (deg), found by `adroit_learner_node.demo.practice`
 (a (1+1) evolution search over the `Strategy` parameters against the MuJoCo driver): first

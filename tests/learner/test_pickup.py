@@ -61,9 +61,8 @@ def test_scripted_operator_lifts_the_tube_at_its_own_angle(demo0):
 
 def test_every_strategy_lifts_the_tube_at_the_heading_it_was_practised_at():
     """The operator's table is honest: each entry succeeds where it says it was found (the one
-    at +81°, searched over its cell, succeeds over the lower half of it: 73°–78°, asserted by
-    the cell test below, and not at +81° itself), and a heading gets the strategy practised
-    nearest to it."""
+    at +81°, searched at +85° with offsets of ±4°, succeeds from 72° to 84° noise-free; its cell
+    is tested below), and a heading gets the strategy practised nearest to it."""
     from adroit_learner_node.demo.operator import STRATEGIES, ScriptedOperator, heading_distance_deg, strategy_for
 
     assert len(STRATEGIES) >= 8 and min(h for h, _ in STRATEGIES) <= -60
@@ -71,10 +70,11 @@ def test_every_strategy_lifts_the_tube_at_the_heading_it_was_practised_at():
         assert strategy_for(math.radians(heading)) is strategy
         yaw = math.radians(heading)
         outcome = pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=strategy)).x, LAY)
-        assert outcome.success == (heading != 81.0), (heading, outcome)
+        assert outcome.success, (heading, outcome)
     by_heading = dict(STRATEGIES)
-    yaw = math.radians(75.0)
-    assert pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=by_heading[81.0])).x, LAY).success
+    for heading in (75.0, 84.0):
+        yaw = math.radians(heading)
+        assert pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=by_heading[81.0])).x, LAY).success
     assert strategy_for(math.radians(-50.0)) is by_heading[-45.0]
     assert strategy_for(math.radians(6.0)) is by_heading[9.0]
     # A tube has no front: near +-90 deg the nearest strategy may lie across the end of the range.
@@ -621,13 +621,14 @@ def _teleop_successes(rehearsal, strategy, headings, seeds=(1, 2)):
     return sum(r is not None and r[0].success for r in results)
 
 
-@pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 7), (63.0, 5), (81.0, 4)])
+@pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 7), (63.0, 5), (81.0, 6)])
 def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, least):
     """The fifth, seventh, eighth, ninth and twelfth practice rounds' claims (docs/pickup.md): played
     under the teleop at five headings over the ±9° cell, from two initial-state noise seeds (1 %),
     the strategy lifts the tube square to x in at least 9 (at +45°: 7; the regrasp at +63°: 5; the
-    gait at +81°: 4, at 73° and 77°) of these 10 rollouts, the ones it was searched on (the twelfth
-    round searched +45° on these and five more, from noise seed 3). Contact makes a rollout's
+    seventeenth round's at +81°: 6, it succeeds in 7: at 73°, 77° and 81° and once at 85°) of these
+    10 rollouts, the ones it was searched on (the twelfth round searched +45° on these and five
+    more, from noise seed 3; the seventeenth +81° at 81°, 85° and 89° from noise seed 1). Contact makes a rollout's
     outcome depend on the last digits of the arithmetic, which differ between machines: the
     seventh round's +63° strategy succeeded in 6 on the machine the rounds ran on and in 5 on
     another, where its refinement (fourteenth round) also succeeds in 5 (+45°: in 8 on both, at
@@ -638,6 +639,22 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
     successes = _teleop_successes(practice.Rehearsal(), dict(STRATEGIES)[heading],
                                   [heading + offset for offset in (-8.0, -4.0, 0.0, 4.0, 8.0)])
     assert successes >= least, (heading, successes)
+
+
+def test_the_81_deg_strategy_grasps_from_81_to_85_deg_where_the_ninth_rounds_never_did():
+    """The seventeenth round's +81° strategy (`PRACTISED`) against the ninth round's it replaced
+    (docs/strategies/plus81_round9.json; docs/pickup.md): under the teleop at 81°, 82°, ..., 85°
+    from initial-state noise seeds 1 and 2 it succeeds in 8 of the 10 rollouts on the machine it
+    was found on, the ninth round's in none; the thresholds leave a margin for machines whose
+    arithmetic differs."""
+    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.operator import STRATEGIES
+
+    new, before = dict(STRATEGIES)[81.0], _kept_strategy("plus81_round9")
+    assert new != before and new.roll < 0.0 == before.roll
+    rehearsal, upper = practice.Rehearsal(), [81.0, 82.0, 83.0, 84.0, 85.0]
+    later, earlier = _teleop_successes(rehearsal, new, upper), _teleop_successes(rehearsal, before, upper)
+    assert later >= 6 and earlier <= 1, (later, earlier)
 
 
 def test_the_refined_63_deg_strategy_holds_the_upper_half_of_its_cell_more_often_than_the_seventh_rounds():

@@ -159,7 +159,7 @@ def rollout_videos(study: Study, sections: list[str], random: dict[str, list[dic
                    key=lambda k: rows0[k]["yaw_deg"])
     for k in picks:
         for name in names:
-            if (random[name][k]["yaw_deg"], random[name][k]["seed"]) != (rows0[k]["yaw_deg"], rows0[k]["seed"]):
+            if stats.trial_key(random[name][k]) != stats.trial_key(rows0[k]):
                 raise AssertionError(f"random trial {k}: {name} and {names[0]} played different trials")
     spec_fields = [f.name for f in fields(tr.TrialSpec)]
     videos, lines, failure = [], [], None

@@ -220,7 +220,9 @@ class StudySettings:
 
     def identity(self) -> dict:
         """The settings that the artefacts depend on, as JSON, and the operator's strategies' digest."""
-        d = {k: v for k, v in asdict(self).items() if k not in ("out", "workers", "resume", "videos")}
+        # `out` and the fields that take no part in comparing two settings (workers, resume, videos)
+        ignored = {"out"} | {f.name for f in fields(self) if not f.compare}
+        d = {k: v for k, v in asdict(self).items() if k not in ignored}
         d["networks"] = [asdict(n) for n in self.networks]
         d["operator"] = operator_digest()
         return d

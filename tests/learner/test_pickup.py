@@ -626,9 +626,10 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
     """The fifth, seventh, eighth, ninth and twelfth practice rounds' claims (docs/pickup.md): played
     under the teleop at five headings over the ±9° cell, from two initial-state noise seeds (1 %),
     the strategy lifts the tube square to x in at least 9 (at +45°: 7; the regrasp at +63°: 5; the
-    seventeenth round's at +81°: 6, it succeeds in 7: at 73°, 77° and 81° and once at 85°) of these
+    eighteenth round's at +81°: 6, it succeeds in 7: at 73°, 77° and 81° and once at 85°) of these
     10 rollouts, the ones it was searched on (the twelfth round searched +45° on these and five
-    more, from noise seed 3; the seventeenth +81° at 81°, 85° and 89° from noise seed 1). Contact makes a rollout's
+    more, from noise seed 3; the seventeenth +81° at 81°, 85° and 89° from noise seed 1, the
+    eighteenth at 85°, 87° and 89°). Contact makes a rollout's
     outcome depend on the last digits of the arithmetic, which differ between machines: the
     seventh round's +63° strategy succeeded in 6 on the machine the rounds ran on and in 5 on
     another, where its refinement (fourteenth round) also succeeds in 5 (+45°: in 8 on both, at
@@ -642,19 +643,38 @@ def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, leas
 
 
 def test_the_81_deg_strategy_grasps_from_81_to_85_deg_where_the_ninth_rounds_never_did():
-    """The seventeenth round's +81° strategy (`PRACTISED`) against the ninth round's it replaced
+    """The seventeenth round's +81° strategy (docs/strategies/plus81_round17.json, which the
+    eighteenth round's in `PRACTISED` refines, tested below) against the ninth round's it replaced
     (docs/strategies/plus81_round9.json; docs/pickup.md): under the teleop at 81°, 82°, ..., 85°
     from initial-state noise seeds 1 and 2 it succeeds in 8 of the 10 rollouts on the machine it
-    was found on, the ninth round's in none; the thresholds leave a margin for machines whose
-    arithmetic differs."""
+    was found on (the eighteenth round's in 9), the ninth round's in none; the thresholds leave a
+    margin for machines whose arithmetic differs."""
     from adroit_learner_node.demo import practice
-    from adroit_learner_node.demo.operator import STRATEGIES
 
-    new, before = dict(STRATEGIES)[81.0], _kept_strategy("plus81_round9")
+    new, before = _kept_strategy("plus81_round17"), _kept_strategy("plus81_round9")
     assert new != before and new.roll < 0.0 == before.roll
     rehearsal, upper = practice.Rehearsal(), [81.0, 82.0, 83.0, 84.0, 85.0]
     later, earlier = _teleop_successes(rehearsal, new, upper), _teleop_successes(rehearsal, before, upper)
     assert later >= 6 and earlier <= 1, (later, earlier)
+
+
+def test_the_81_deg_strategy_succeeds_on_more_of_its_cells_trials_than_the_seventeenth_rounds(tmp_path):
+    """`PRACTISED`'s +81° strategy is the seventeenth round's (docs/strategies/plus81_round17.json)
+    searched on at 85°, 87° and 89° (docs/pickup.md, eighteenth round): its fingers close harder
+    (`close_mcp` 1.2) and later, and its wrist turns back further and more slowly before the grasp.
+    Over the 100 trials of its cell with study seed 0 it succeeds in 75, the seventeenth round's in
+    62; they differ in 15 (14 where only the new one succeeds, 1 where only the old one does).
+    Measured on 7 of those 14 and that 1, as the study measures its cell (`measure_cell` with
+    `only`), the new one succeeds in 7 and the old one in 1 on the machine it was found on; the
+    thresholds leave a rollout's margin each way."""
+    from adroit_learner_node.demo.operator import STRATEGIES
+
+    new, before = dict(STRATEGIES)[81.0], _kept_strategy("plus81_round17")
+    assert new != before and new.close_mcp > before.close_mcp and new.turn > before.turn > 0.0
+    chosen = [15, 28, 41, 63, 79, 85, 95, 70]
+    later, earlier = (_cell_successes(tmp_path / name, strategy, 81.0, chosen)
+                      for name, strategy in (("new", new), ("before", before)))
+    assert later >= 5 and later >= earlier + 3, (later, earlier)
 
 
 def test_the_refined_63_deg_strategy_holds_the_upper_half_of_its_cell_more_often_than_the_seventh_rounds():

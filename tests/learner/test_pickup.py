@@ -697,6 +697,25 @@ def test_the_refined_63_deg_strategy_succeeds_on_more_of_its_cells_trials_than_t
     assert later >= 7 and later >= earlier + 2, (later, earlier)
 
 
+def test_the_nineteenth_rounds_minus_63_deg_candidate_succeeds_on_more_of_its_cells_trials(tmp_path):
+    """The nineteenth round's −63° strategy (docs/strategies/minus63_round19.json; docs/pickup.md) is
+    `PRACTISED`'s, the fifth round's, searched on over its cell with initial-state noise: it curls
+    the fingers less at the PIP, tilts their curl (`gait_tilt`), turns the wrist later and a little
+    further (`turn2`) and rolls the held tube (`roll` +0.44). Over the 100 trials of its cell with
+    study seed 0 it succeeds in 94, the fifth round's in 88; in 6 only it succeeds and in none only
+    the fifth round's. Measured on those 6, as the study measures its cell (`measure_cell` with
+    `only`), it succeeds in all 6 and the practised one in none on the machine it was found on; the
+    thresholds leave a rollout's margin each way. It is not in the operator yet (docs/pickup.md)."""
+    from adroit_learner_node.demo.operator import STRATEGIES
+
+    candidate, practised = _kept_strategy("minus63_round19"), dict(STRATEGIES)[-63.0]
+    assert candidate != practised and practised.roll == practised.gait_tilt == 0.0 and candidate.roll > 0.0
+    chosen = [5, 25, 30, 56, 76, 97]
+    later, earlier = (_cell_successes(tmp_path / name, strategy, -63.0, chosen)
+                      for name, strategy in (("candidate", candidate), ("practised", practised)))
+    assert later >= 5 and later >= earlier + 4, (later, earlier)
+
+
 def _cell_successes(out, strategy, heading, trials):
     """Successes of `strategy`'s teleop law on the chosen `trials` of the default study's cell at
     `heading`, study seed 0, measured as the study measures its cell (`measure_cell` with `only`)."""

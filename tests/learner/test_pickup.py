@@ -477,10 +477,10 @@ def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default(tmp_pat
     from adroit_msgs_py.layout import JOINT_NAMES
 
     for heading, s in STRATEGIES:  # only those found with the regrasp have one (+45's reopening, at
-        # 5.83 s, is cut short by the demonstration's end before any second closing); +45 has a second turn
+        # 5.83 s, is cut short by the demonstration's end before any second closing); +45° and −63° have a second turn
         assert (s.regrasp_start_s == DEMO_DURATION_S) == (heading not in (45.0, 63.0, 81.0))
         assert (s.close_start_s == DEMO_DURATION_S) == (heading not in (63.0, 81.0))
-        assert (s.turn2 == 0.0) == (heading not in (45.0, 63.0, 81.0))
+        assert (s.turn2 == 0.0) == (heading not in (-63.0, 45.0, 63.0, 81.0))
     regrasp = dataclasses.replace(FRONT, regrasp_start_s=3.0, regrasp_s=0.5, open_mcp=0.2, open_pip=0.4,
                                   thumb2_opp=0.3, thumb2_flex=0.6, close_start_s=4.0, close_s=0.5,
                                   close_mcp=1.5, close_pip=1.1, turn2=-0.2, turn2_start_s=4.0, turn2_s=1.0)
@@ -512,14 +512,14 @@ def test_a_finger_gait_curls_the_fingers_one_after_another_and_is_none_by_defaul
     """`Strategy.gait_tilt` changes each finger's curl and closing targets by its `GAIT_RANK`
     (index -1 ... little +1) and `gait_stagger_s` their starts, and nothing else moves; every
     strategy found before it has none (their gloves were checked bit for bit against the
-    operator without it); those at +45° and +81° have one."""
+    operator without it); those at -63°, +45° and +81° have one."""
     import dataclasses
 
     from adroit_learner_node.demo import practice
     from adroit_learner_node.demo.operator import FRONT, GAIT_RANK, STRATEGIES, ScriptedOperator
     from adroit_msgs_py.layout import JOINT_NAMES
 
-    assert all((s.gait_tilt == s.gait_stagger_s == 0.0) == (h not in (45.0, 81.0)) for h, s in STRATEGIES)
+    assert all((s.gait_tilt == s.gait_stagger_s == 0.0) == (h not in (-63.0, 45.0, 81.0)) for h, s in STRATEGIES)
     gait = dataclasses.replace(FRONT, gait_tilt=0.3, gait_stagger_s=0.6, regrasp_start_s=3.0, regrasp_s=0.5,
                                close_start_s=4.0, close_s=0.5, close_mcp=1.0, close_pip=0.8)
     plain = dataclasses.replace(gait, gait_tilt=0.0, gait_stagger_s=0.0)
@@ -697,22 +697,23 @@ def test_the_refined_63_deg_strategy_succeeds_on_more_of_its_cells_trials_than_t
     assert later >= 7 and later >= earlier + 2, (later, earlier)
 
 
-def test_the_nineteenth_rounds_minus_63_deg_candidate_succeeds_on_more_of_its_cells_trials(tmp_path):
-    """The nineteenth round's −63° strategy (docs/strategies/minus63_round19.json; docs/pickup.md) is
-    `PRACTISED`'s, the fifth round's, searched on over its cell with initial-state noise: it curls
-    the fingers less at the PIP, tilts their curl (`gait_tilt`), turns the wrist later and a little
-    further (`turn2`) and rolls the held tube (`roll` +0.44). Over the 100 trials of its cell with
-    study seed 0 it succeeds in 94, the fifth round's in 88; in 6 only it succeeds and in none only
-    the fifth round's. Measured on those 6, as the study measures its cell (`measure_cell` with
-    `only`), it succeeds in all 6 and the practised one in none on the machine it was found on; the
-    thresholds leave a rollout's margin each way. It is not in the operator yet (docs/pickup.md)."""
+def test_the_minus_63_deg_strategy_succeeds_on_more_of_its_cells_trials_than_the_fifth_rounds(tmp_path):
+    """`PRACTISED`'s −63° strategy is the nineteenth round's (docs/strategies/minus63_round19.json;
+    docs/pickup.md): the fifth round's (docs/strategies/minus63_round5.json) searched on over its
+    cell with initial-state noise. It curls the fingers less at the PIP, tilts their curl
+    (`gait_tilt`), turns the wrist later and a little further (`turn2`) and rolls the held tube
+    (`roll` +0.44). Over the 100 trials of its cell with study seed 0 it succeeds in 94, the fifth
+    round's in 88; in 6 only it succeeds and in none only the fifth round's. Measured on those 6, as
+    the study measures its cell (`measure_cell` with `only`), it succeeds in all 6 and the fifth
+    round's in none on the machine it was found on; the thresholds leave a rollout's margin each way."""
     from adroit_learner_node.demo.operator import STRATEGIES
 
-    candidate, practised = _kept_strategy("minus63_round19"), dict(STRATEGIES)[-63.0]
-    assert candidate != practised and practised.roll == practised.gait_tilt == 0.0 and candidate.roll > 0.0
+    practised, before = dict(STRATEGIES)[-63.0], _kept_strategy("minus63_round5")
+    assert practised == _kept_strategy("minus63_round19")
+    assert practised != before and before.roll == before.gait_tilt == 0.0 and practised.roll > 0.0
     chosen = [5, 25, 30, 56, 76, 97]
     later, earlier = (_cell_successes(tmp_path / name, strategy, -63.0, chosen)
-                      for name, strategy in (("candidate", candidate), ("practised", practised)))
+                      for name, strategy in (("practised", practised), ("before", before)))
     assert later >= 5 and later >= earlier + 4, (later, earlier)
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from adroit_learner_node.algorithm.config import config_from_dict
 from adroit_learner_node.algorithm.costs import ActionCost, CostFunction, StateTarget
 from adroit_learner_node.algorithm.iteration import TrajectoryLearner
+from results import recorded
 
 PARTS = ("prior_s", "fit_s", "cost_s", "update_s", "total_s")
 
@@ -75,4 +76,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded("bench_learner"):
+        main()

@@ -18,20 +18,22 @@ import time
 from pathlib import Path
 
 from adroit_msgs_py.layout import HAND_OBJECT
-from adroit_learner_node import evaluate, pickup
+from adroit_learner_node import evaluate
+from adroit_learner_node.tasks import pickup
 from adroit_learner_node.demo.operator import demonstrate
 from adroit_learner_node.demo.replay import replay_policy
 from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.run import LearningRun, RunSettings
 from adroit_learner_node.tasks import make_task
 from adroit_policy_node.policy_files import save_policy
+from results import recorded
 
 
 def learn(variant: str, demo, out: Path, iterations: int, seed: int = 0) -> Path:
     task = make_task("pickup", variant, demo=demo)
     config = pickup.learner_config()
     initial = pickup.demo_learner(config, task, demo) if variant == "demo" else None
-    run = LearningRun(task, InProcessSampleSource(task.sim_params, task.layout),
+    run = LearningRun(task, InProcessSampleSource(task.sim, task.layout),
                       RunSettings(iterations, 5, seed, out), config, initial=initial)
     for row in run.run():
         print(f"  {variant} it {row['iteration']}: cost {row['cost_mean']:.1f}, samples' success "
@@ -78,4 +80,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded("bench_pickup"):
+        main()

@@ -32,10 +32,11 @@ import rosgraph  # noqa: E402
 from adroit_msgs_py import names, qos, sensors  # noqa: E402
 from adroit_msgs_py.layout import HAND, HAND_OBJECT  # noqa: E402
 from adroit_msgs_py.stamps import from_time_msg  # noqa: E402
-from adroit_policy_node.controller import build_controller  # noqa: E402
+from adroit_policy_node.factory import build_controller  # noqa: E402
 from adroit_policy_node.episode import EpisodeConfig, EpisodeRunner  # noqa: E402
 from graph_helpers import call, get_param, latest_status, module_domain_id, run_episode  # noqa: E402
 from policy_factories import random_frame, random_lg  # noqa: E402
+from results import recorded
 
 
 def pct(values, qs=(50, 99)) -> str:
@@ -215,4 +216,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded("bench_policy"):
+        main()

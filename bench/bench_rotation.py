@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from adroit_learner_node.parallel import process_pool, worker_count
+from results import recorded
 
 
 def learn(variant: str, seed: int, iterations: int, out: str) -> dict:
@@ -61,4 +62,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded("bench_rotation"):
+        main()

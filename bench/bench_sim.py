@@ -24,8 +24,9 @@ from adroit_msgs_py import names, qos, sensors  # noqa: E402
 from adroit_msgs_py.stamps import from_time_msg  # noqa: E402
 from adroit_sim_node import scenes  # noqa: E402
 from adroit_sim_node.driver import DriverConfig  # noqa: E402
-from adroit_sim_node.model import PHYSICS_STEPS_PER_CONTROL  # noqa: E402
+from adroit_msgs_py.timing import STEPS_PER_PERIOD  # noqa: E402
 from adroit_sim_node.mujoco_driver import MujocoDriver  # noqa: E402
+from results import recorded
 
 
 def bench_step(scene: str, periods: int = 40, pairs: int = 15) -> None:
@@ -51,7 +52,7 @@ def bench_step(scene: str, periods: int = 40, pairs: int = 15) -> None:
     mujoco.mj_getState(m, driver.data, state, spec)
     mujoco.mj_setState(m, bare, state, spec)
     bare.ctrl[driver.hand.actuator_ids] = driver.pneumatics.force_n()
-    n = PHYSICS_STEPS_PER_CONTROL
+    n = STEPS_PER_PERIOD
     zero = np.zeros(40)
     t_driver, t_bare = [], []
     for _ in range(pairs + 1):  # the first pair warms up and is dropped
@@ -188,4 +189,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded("bench_sim"):
+        main()

@@ -19,12 +19,12 @@ import numpy as np
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
 
-from adroit_msgs_py import names
 from adroit_msgs_py.payloads import LinearGaussianPolicy
-from adroit_learner_node.cli import start_workers
+from adroit_learner_node.learn import start_workers
 from adroit_learner_node.launcher import Graph, worker_namespaces
 from adroit_learner_node.sample_source import EpisodeRequest, RosSampleSource
-from adroit_learner_node.tasks import positioning
+from adroit_learner_node.tasks.positioning import positioning
+from results import recorded
 
 
 def measure(workers: int, episodes: int, log_dir: Path) -> float:
@@ -73,4 +73,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    with recorded("bench_workers"):
+        main()

@@ -1,7 +1,7 @@
 """Test harness for real ROS 2 graphs: isolated domains, node processes, an in-test rclpy node.
 
 Every test that touches ROS gets its own ROS_DOMAIN_ID with discovery limited
-to localhost, so tests never see each other's nodes (DESIGN.md section 9).
+to localhost, so tests never see each other's nodes (docs/architecture.md, Tests).
 Node processes are started exactly as a user's `ros2 run` would start them:
 the executable in ``<venv>/lib/<pkg>/<exe>`` with ``--ros-args``.
 """

@@ -6,8 +6,9 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    # per-task learner configurations (tasks.task_config)
-    package_data={PACKAGE: ["config/*.yaml"]},
+    # per-task learner configurations (tasks.task_config); the operator's strategy library (demo.library);
+    # the default generalization study (generalize.settings)
+    package_data={PACKAGE: ["tasks/config/*.yaml", "demo/data/*.yaml", "generalize/data/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

@@ -3,7 +3,7 @@
 <package format="3">
   <name>adroit_policy_node</name>
   <version>0.1.0</version>
-  <description>The 20 Hz ADROIT controller: time-varying linear-Gaussian, neural-network and nearest-neighbour policies, and the glove teleoperation mapping.</description>
+  <description>The 20 Hz ADROIT controller: time-varying linear-Gaussian, neural-network and nearest-neighbor policies, and the glove teleoperation mapping.</description>
   <maintainer email="maintainers@adroit-ros.org">ADROIT ROS maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -17,7 +17,7 @@ setup(
     zip_safe=True,
     maintainer="ADROIT ROS maintainers",
     maintainer_email="maintainers@adroit-ros.org",
-    description="The 20 Hz ADROIT controller: time-varying linear-Gaussian, neural-network and nearest-neighbour policies, and the glove teleoperation mapping.",
+    description="The 20 Hz ADROIT controller: time-varying linear-Gaussian, neural-network and nearest-neighbor policies, and the glove teleoperation mapping.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

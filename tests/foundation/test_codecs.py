@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from adroit_msgs_py import bundle, layout, sensors
+from adroit_msgs_py import bundle, sensors
 from adroit_msgs_py.payloads import LinearGaussianPolicy, Sample
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)

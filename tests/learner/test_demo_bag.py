@@ -1,6 +1,6 @@
 """Demonstration recording and loading: a real recorder process, the MCAP file, the loader.
 
-* A recorder process (`python -m adroit_learner_node.demo.bag`) records frames
+* A recorder process (`adroit demo record`: `demo.record`) records frames
   that this test publishes on every demonstration topic in an isolated ROS
   domain; the file round-trips through the loader (topics, counts, stamps,
   values, rosbag2 metadata), whether the recorder stops at ``--duration`` or
@@ -10,10 +10,14 @@
 * Resampling onto the 20 Hz grid is checked on hand-made streams: realtime
   (inputs by receive order) and lockstep (inputs by frame, whatever the
   receive order).
+* The recording's heading, under its name and under the one older files use, and
+  the script's length (`replay.load_demo`); the recorder's argument checks.
 """
 
 from __future__ import annotations
 
+import argparse
+import math
 import os
 import signal
 import subprocess
@@ -35,17 +39,21 @@ from rosgraph import ros_env, wait_for
 from adroit_msgs_py import layout, qos, sensors
 from adroit_msgs_py.geometry import quat_to_rotvec
 from adroit_msgs_py.layout import HAND, HAND_OBJECT
+from adroit_learner_node.demo import record as demo_record
 from adroit_learner_node.demo import topics as demo_topics
 from adroit_learner_node.demo.bag import BagWriter, header_stamp_ns
-from adroit_learner_node.demo.loader import (
+from adroit_learner_node.demo.loader import load_demonstration, load_recording
+from adroit_learner_node.demo.replay import load_demo
+from adroit_learner_node.demo.resample import Stream, hold_indices, resample_hold
+from adroit_learner_node.demo.topics import (
+    DEMO_TOPICS,
+    HEADING_KEY,
+    LEGACY_HEADING_KEY,
+    STEPS_KEY,
     TIMING_KEY,
-    Stream,
-    hold_indices,
-    load_demonstration,
-    load_recording,
-    resample_hold,
+    resolve,
 )
-from adroit_learner_node.demo.topics import DEMO_TOPICS, resolve
+from adroit_learner_node.demo.trajectory import DemoTrajectory
 
 NS = "/adroit"
 FRAMES = 12
@@ -93,10 +101,10 @@ def frame(k: int, stamp: int | None = None) -> dict[str, tuple[object, dict[str,
 
 
 class Recorder:
-    """`python -m adroit_learner_node.demo.bag` in the test's domain."""
+    """`adroit demo record` (attach mode) in the test's domain."""
 
     def __init__(self, out: Path, domain_id: int, duration: float | None = None):
-        cmd = [sys.executable, "-m", "adroit_learner_node.demo.bag", "--out", str(out), "--namespace", NS]
+        cmd = [sys.executable, "-m", "adroit_learner_node.cli", "demo", "record", "--out", str(out), "--namespace", NS]
         if duration is not None:
             cmd += ["--duration", str(duration)]
         self.proc = subprocess.Popen(cmd, env=ros_env(domain_id), stdout=subprocess.PIPE,
@@ -469,3 +477,68 @@ def test_states_going_backwards_are_refused(tmp_path):
     path = write_bag(tmp_path / "reset.mcap", frames, lockstep_logs(4))
     assert refusal(load_demonstration, path).startswith(
         "/adroit/joint_states: header stamps go backwards at message 3")
+
+
+# --- heading, length, arguments --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("key", [HEADING_KEY, LEGACY_HEADING_KEY])
+def test_the_recorded_heading_is_read_under_its_name_and_the_older_one(tmp_path, key):
+    n = 6
+    heading = math.radians(-27.0)
+    path = write_bag(tmp_path / "heading.mcap", [frame(k) for k in range(n)], lockstep_logs(n),
+                     custom_data={key: repr(heading), TIMING_KEY: "lockstep"})
+    demo = load_demonstration(path)
+    assert isinstance(demo, DemoTrajectory) and demo.heading == heading
+    assert demo.source == str(path) and demo.metadata[key] == repr(heading)
+    assert load_demo(path).heading == heading
+
+
+def test_without_a_recorded_heading_it_is_the_tubes_in_the_first_frame(good_bag):
+    from adroit_msgs_py.geometry import heading_of_rotvec
+
+    demo = load_demonstration(good_bag)
+    assert demo.heading == heading_of_rotvec(demo.x[0, HAND_OBJECT.slice("obj_rot")])
+    assert load_demonstration(good_bag, layout=HAND).heading is None
+
+
+def test_load_demo_is_cut_to_the_recorded_script_length(tmp_path):
+    n = 6
+    frames = [frame(k) for k in range(n)]
+    path = write_bag(tmp_path / "steps.mcap", frames, lockstep_logs(n), custom_data={STEPS_KEY: "3"})
+    full, demo = load_demonstration(path), load_demo(path)
+    assert (full.T, demo.T) == (5, 3)
+    np.testing.assert_array_equal(demo.x, full.x[:4])
+    np.testing.assert_array_equal(demo.u, full.u[:3])
+    np.testing.assert_array_equal(demo.glove, full.glove[:4])
+    assert list(demo.t_ns) == list(full.t_ns[:4]) and demo.observations["tactile"].shape[0] == 4
+    too_long = write_bag(tmp_path / "too_long.mcap", frames, lockstep_logs(n), custom_data={STEPS_KEY: "9"})
+    assert refusal(load_demo, too_long) == "holds 5 control steps, its metadata says 9"
+
+
+def record_args(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    demo_record.add_arguments(parser)
+    return parser.parse_args(["record", *argv])
+
+
+def test_the_recorder_refuses_bad_arguments_before_anything_starts(tmp_path):
+    out = tmp_path / "demo.mcap"
+    args = record_args("--out", str(out), "--operator", "scripted", "--heading", "45")
+    assert (args.heading, args.operator, args.duration) == (45.0, "scripted", None)
+    with pytest.raises(ValueError, match="^--duration: must be positive, got 0.0$"):
+        demo_record.run(record_args("--out", str(out), "--duration", "0"))
+    with pytest.raises(ValueError, match="^--duration: the scripted operator records its own length"):
+        demo_record.run(record_args("--out", str(out), "--operator", "scripted", "--duration", "5"))
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("heading", ["400", "-181", "nan"])
+def test_a_scripted_recording_refuses_an_impossible_heading_or_an_existing_file(tmp_path, heading):
+    out = tmp_path / "demo.mcap"
+    with pytest.raises(ValueError, match=r"^--heading: expected a tube heading in \[-180, 180\] deg"):
+        demo_record.run(record_args("--out", str(out), "--operator", "scripted", "--heading", heading))
+    out.write_bytes(b"")
+    with pytest.raises(ValueError, match="exists; choose another --out$"):
+        demo_record.run(record_args("--out", str(out), "--operator", "scripted"))
+    assert not (tmp_path / "demo_logs").exists()

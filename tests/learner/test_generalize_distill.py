@@ -129,11 +129,11 @@ def test_early_stopping_keeps_the_best_epoch():
 
 
 def test_networks_learn_from_the_episodes_that_pick_the_tube_up_unless_fewer_than_two_do():
-    from adroit_learner_node.generalize.study import select_samples
+    from adroit_learner_node.generalize.stages import select_samples
 
     def episode(z: float, i: int) -> Sample:
         states = np.zeros((7, LAY.dim))
-        states[:, LAY.slice("obj_pos")] = [0.01, 0.11, z]  # tube along x, at rest, centre at z
+        states[:, LAY.slice("obj_pos")] = [0.01, 0.11, z]  # tube along x, at rest, center at z
         return Sample(states=states, actions=np.zeros((6, N_CYLINDERS)), stamps=np.arange(7) * 0.05,
                       sample_id=f"s{i}")
 

@@ -1,5 +1,6 @@
 """The study's intervals and paired comparisons against their closed forms."""
 
+import argparse
 import math
 
 import pytest
@@ -9,9 +10,9 @@ from adroit_learner_node.generalize import stats
 
 def _wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    center = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return centre - half, centre + half
+    return center - half, center + half
 
 
 def test_the_interval_is_wilsons_score_interval():
@@ -23,6 +24,13 @@ def test_the_interval_is_wilsons_score_interval():
     assert stats.rows_interval([{"success": True}] * 3 + [{"success": False}]) == pytest.approx(_wilson(3, 4))
     with pytest.raises(ValueError, match="successes"):
         stats.interval(11, 10)
+
+
+def run_stats(argv: list[str]) -> int:
+    """`adroit stats ARGV`: the subcommand's own arguments and run."""
+    parser = argparse.ArgumentParser(prog="adroit stats")
+    stats.add_arguments(parser)
+    return stats.run(parser.parse_args(argv))
 
 
 def _rows(outcomes):
@@ -78,38 +86,38 @@ def _study(root, name, outcomes: dict, best=3, conditions=2, span_deg=18.0):
 
 def test_studies_pool_their_trials_without_merging_those_that_share_a_heading_and_seed(tmp_path, capsys):
     """Two studies whose trials have the same headings and seeds (as `_rows` makes them) pool to
-    twice the trials: 3 + 1 of 8 for nearest neighbour, and 2 trials only the blind network
+    twice the trials: 3 + 1 of 8 for nearest neighbor, and 2 trials only the blind network
     succeeds in against none only the small one (p = 0.5, not told apart); the best local policy's
     rows come from each study's own best condition; a directory that is not a finished study is
     refused by name."""
     from adroit_learner_node.generalize import stats
 
-    a = _study(tmp_path, "a", {"nearest_neighbour": [True, True, True, False], "nn_blind_touch": [True] * 4,
+    a = _study(tmp_path, "a", {"nearest_neighbor": [True, True, True, False], "nn_blind_touch": [True] * 4,
                                 "nn_small": [True, True, False, False], "best_local": [False] * 4})
-    b = _study(tmp_path, "b", {"nearest_neighbour": [True, False, False, False], "nn_blind_touch": [True] * 4,
+    b = _study(tmp_path, "b", {"nearest_neighbor": [True, False, False, False], "nn_blind_touch": [True] * 4,
                                 "nn_small": [True, True, True, True], "best_local": [False] * 4}, best=7)
     rows = stats.pooled([stats.study_rows(a)["nn_small"], stats.study_rows(b)["nn_small"]])
     assert len({stats.trial_key(r) for r in rows}) == 8
-    assert stats.main([str(a), str(b)]) == 0
+    assert run_stats([str(a), str(b)]) == 0
     out = capsys.readouterr().out
-    assert "nearest_neighbour     4 of    8   50.0 %" in out and "(by study: 75 / 25 %)" in out
+    assert "nearest_neighbor      4 of    8   50.0 %" in out and "(by study: 75 / 25 %)" in out
     assert "nn_blind_touch against nn_small: +25.0 points, 2 trials only the first" in out
     assert "p = 0.5: not told apart" in out
-    assert "nearest_neighbour against best_local: +50.0 points, 4 trials only the first" in out
-    with pytest.raises(SystemExit, match="nowhere: not a finished generalisation study"):
-        stats.main([str(a), str(tmp_path / "nowhere")])
+    assert "nearest_neighbor against best_local: +50.0 points, 4 trials only the first" in out
+    with pytest.raises(ValueError, match="nowhere: not a finished generalization study"):
+        run_stats([str(a), str(tmp_path / "nowhere")])
 
 
 def test_cells_and_their_parts_split_the_span_at_the_midpoints_between_conditions():
-    """Ten conditions over 180 deg (centres -81 ... +81): a heading belongs to its nearest condition's
+    """Ten conditions over 180 deg (centers -81 ... +81): a heading belongs to its nearest condition's
     cell, the cell's halves meet at the condition, and headings at or beyond the span's ends count
     in the end parts."""
-    from adroit_learner_node.generalize.study import condition_angles
+    from adroit_learner_node.generalize.plan import condition_angles
 
-    centres = condition_angles(10, 180.0)
+    centers = condition_angles(10, 180.0)
     for yaw in (-90.0, -85.0, -72.5, -10.0, 44.0, 80.9, 89.9):
         cell = stats.part_of(yaw, 10, 180.0, 1)
-        assert cell == min(range(10), key=lambda i: abs(centres[i] - yaw)), yaw
+        assert cell == min(range(10), key=lambda i: abs(centers[i] - yaw)), yaw
     parts = stats.cell_parts(10, 180.0, 2)
     assert [(p.condition, p.part, p.lo_deg, p.hi_deg) for p in parts[-2:]] == [(9, 0, 72.0, 81.0), (9, 1, 81.0, 90.0)]
     assert parts[0].label == "c00 -90 to -81" and stats.part_of(0.0, 10, 180.0, 1) == 5  # a cell holds its low end
@@ -125,36 +133,33 @@ def test_cells_and_their_parts_split_the_span_at_the_midpoints_between_condition
 
 def test_the_pooled_failures_are_counted_by_cell_and_drawn(tmp_path, capsys):
     """Two studies of two conditions over 18 deg (cells -9 ... 0 and 0 ... +9; `_rows` puts the trials
-    at 0, 3, 6 and 9 deg, all in the upper cell): nearest neighbour's 4 failures of 8 are all there,
+    at 0, 3, 6 and 9 deg, all in the upper cell): nearest neighbor's 4 failures of 8 are all there,
     in its upper half with --parts 2 (4.5 deg and up: 3 of 4) and lower half (1 of 4); --figure writes
     the maps; studies of different conditions are refused, naming them."""
-    from adroit_learner_node.generalize import stats
-
-    a = _study(tmp_path, "a", {"nearest_neighbour": [True, True, True, False], "best_local": [False] * 4})
-    b = _study(tmp_path, "b", {"nearest_neighbour": [True, False, False, False], "best_local": [False] * 4})
-    assert stats.main([str(a), str(b)]) == 0
+    a = _study(tmp_path, "a", {"nearest_neighbor": [True, True, True, False], "best_local": [False] * 4})
+    b = _study(tmp_path, "b", {"nearest_neighbor": [True, False, False, False], "best_local": [False] * 4})
+    assert run_stats([str(a), str(b)]) == 0
     out = capsys.readouterr().out
     table = out[out.index("cell (deg)"):].splitlines()
-    assert table[0].split() == ["cell", "(deg)", "nearest_neighbour", "best_local"]
+    assert table[0].split() == ["cell", "(deg)", "nearest_neighbor", "best_local"]
     assert table[1].split() == ["c00", "-9", "to", "+0", "0", "of", "0", "0", "of", "0"]
     assert table[2].split() == ["c01", "+0", "to", "+9", "4", "of", "8", "8", "of", "8"]
     figure = tmp_path / "pooled.png"
-    assert stats.main([str(a), str(b), "--parts", "2", "--figure", str(figure)]) == 0
+    assert run_stats([str(a), str(b), "--parts", "2", "--figure", str(figure)]) == 0
     out = capsys.readouterr().out
     table = out[out.index("cell (deg)"):].splitlines()
     assert [line.split()[:8] for line in table[3:5]] == [["c01", "+0", "to", "+4.5", "1", "of", "4", "4"],
                                                         ["c01", "+4.5", "to", "+9", "3", "of", "4", "4"]]
     assert figure.stat().st_size > 10_000 and figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    with pytest.raises(SystemExit, match="different conditions"):
-        stats.main([str(a), str(_study(tmp_path, "c", {"nearest_neighbour": [True] * 4, "best_local": [True] * 4},
+    with pytest.raises(ValueError, match="different conditions"):
+        run_stats([str(a), str(_study(tmp_path, "c", {"nearest_neighbor": [True] * 4, "best_local": [True] * 4},
                                                 conditions=3))])
-    with pytest.raises(SystemExit):
-        stats.main([str(a), "--parts", "0"])
-    assert "--parts: expected at least 1, got 0" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        stats.main([str(a), "--figure", str(tmp_path / "nowhere" / "f.png")])
-    assert "no directory" in capsys.readouterr().err and not (tmp_path / "nowhere").exists()
-    d = _study(tmp_path, "d", {"nearest_neighbour": [True] * 4, "best_local": [True] * 4})
+    with pytest.raises(ValueError, match="--parts: expected at least 1, got 0"):
+        run_stats([str(a), "--parts", "0"])
+    with pytest.raises(ValueError, match="no directory"):
+        run_stats([str(a), "--figure", str(tmp_path / "nowhere" / "f.png")])
+    assert not (tmp_path / "nowhere").exists()
+    d = _study(tmp_path, "d", {"nearest_neighbor": [True] * 4, "best_local": [True] * 4})
     (d / "study.json").unlink()
-    with pytest.raises(SystemExit, match="d: cannot read its conditions from study.json"):
-        stats.main([str(a), str(d)])
+    with pytest.raises(ValueError, match="d: cannot read its conditions from study.json"):
+        run_stats([str(a), str(d)])

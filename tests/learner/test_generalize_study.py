@@ -1,21 +1,25 @@
-"""`adroit generalize`: conditions, nearest-neighbour selection, and a reduced study end to end with resume."""
+"""`adroit generalize`: conditions, nearest-neighbor selection, the study file, and a reduced study end
+to end with resume."""
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
+from adroit_msgs_py.geometry import heading_of_rotvec
 from adroit_msgs_py.layout import HAND_OBJECT, N_CYLINDERS
 from adroit_msgs_py.payloads import LinearGaussianPolicy
-from adroit_msgs_py.policy_payloads import NearestNeighbourPolicySet
-from adroit_learner_node.generalize.study import (NETWORKS, Study, StudySettings, condition_angles,
-                                                  named_conditions)
-from adroit_policy_node.nearest import NearestNeighbourController
+from adroit_msgs_py.policy_payloads import NearestNeighborPolicySet
+from adroit_learner_node.generalize.plan import condition_angles, named_conditions
+from adroit_learner_node.generalize.settings import NETWORKS, StudySettings
+from adroit_learner_node.generalize.study import Study
+from adroit_policy_node.nearest import NearestNeighborController
 
 LAY = HAND_OBJECT
 
@@ -33,12 +37,12 @@ def state_at_yaw(yaw_deg: float) -> np.ndarray:
     return x
 
 
-def test_nearest_neighbour_chooses_the_local_policy_of_the_nearest_initial_heading():
+def test_nearest_neighbor_chooses_the_local_policy_of_the_nearest_initial_heading():
     angles = condition_angles(10, 180.0)
     locals_ = tuple(LinearGaussianPolicy(K=np.zeros((3, N_CYLINDERS, LAY.dim)), k=np.full((3, N_CYLINDERS), i / 10),
                                          chol=np.zeros((3, N_CYLINDERS, N_CYLINDERS)), dt=0.05) for i in range(10))
     keys = np.stack([state_at_yaw(a)[LAY.slice("obj_rot")] for a in angles])
-    controller = NearestNeighbourController(NearestNeighbourPolicySet(policies=locals_, keys=keys), LAY)
+    controller = NearestNeighborController(NearestNeighborPolicySet(policies=locals_, keys=keys), LAY)
     for yaw, expected in ((-89.0, 0), (-72.5, 0), (-71.5, 1), (0.5, 5), (-0.5, 4), (80.0, 9), (44.0, 7)):
         assert controller.select(state_at_yaw(yaw)) == expected, yaw
     chosen, meta = controller.start_episode(state_at_yaw(10.0), {})
@@ -53,7 +57,7 @@ def reduced(tmp_path, **changes) -> StudySettings:
     return replace(base, **changes)
 
 
-def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
+def test_reduced_study_writes_every_artifact_and_resumes(tmp_path, monkeypatch):
     settings = reduced(tmp_path, nn_noise_scale=3.0, nn_seeds=2, nn_select_trials=2, nn_ensemble=1, kl_step=0.2,
                        over_budget="nearest")
     summary = Study(settings).run()
@@ -66,9 +70,9 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
     assert json.loads((out / "summary.json").read_text())["settings"] == settings.identity()
     figures = {p.name for p in (out / "figures").glob("*.png")}
     assert figures == {"fig12a_demo.png", "fig12b_local.png", "fig12c_start.png", "fig13_demo_vs_local.png", "fig14_local_range.png",
-                       "fig15_nearest_neighbour.png", "fig17_nn_full.png", "fig18_nn_blind_touch.png",
+                       "fig15_nearest_neighbor.png", "fig17_nn_full.png", "fig18_nn_blind_touch.png",
                        "fig19_nn_small.png", "fig20_nn_proprio.png", "fig22_cross_validation.png",
-                       "training.png", "caveat_randomised_hand.png"}
+                       "training.png", "caveat_randomized_hand.png"}
     assert {p.name for p in (out / "tables").glob("*.md")} == {
         "conditions.md", "global_policies.md", "training.md", "cross_validation.md", "caveat.md", "comparisons.md",
         "failures_by_cell.md"}
@@ -77,19 +81,19 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
     failures = summary["random_failures_by_half_cell"]
     assert failures["parts"] == [[-15.0, -7.5], [-7.5, 0.0], [0.0, 7.5], [7.5, 15.0]]
     for name, counts in failures["failures_trials"].items():
-        key = ("nearest_neighbor" if name == "nearest_neighbour" else name) + "_success"
+        key = name + "_success"
         assert sum(t for _, t in counts) == settings.trials, name
         assert sum(f for f, _ in counts) == round((1 - summary[key]) * settings.trials), name
     assert "Where the policies fail" in (out / "report.md").read_text()
     # Each rate on random orientations has its interval, and the paired comparisons are the
     # differences of the summary's rates, trial by trial.
-    from adroit_learner_node.generalize.report import COMPARISONS
+    from adroit_learner_node.generalize.stats import COMPARISONS
 
     for key, (lo, hi) in summary["success_interval_95"].items():
         assert lo <= summary[key] <= hi, key
     assert [(c["first"], c["second"]) for c in summary["paired_comparisons"]] == [(a, b) for a, b, _ in COMPARISONS]
     for c in summary["paired_comparisons"]:
-        rate = {name: summary[("nearest_neighbor" if name == "nearest_neighbour" else name) + "_success"]
+        rate = {name: summary[name + "_success"]
                 for name in (c["first"], c["second"])}
         assert c["difference"] == pytest.approx(rate[c["first"]] - rate[c["second"]]), c
         assert c["only_first"] - c["only_second"] == round(c["difference"] * c["trials"]) and c["trials"] == 2
@@ -98,7 +102,7 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
     # One rollout video per policy on the same trial, linked from the report, whose re-run ends
     # as its evaluation did (the same machine: the same episode, bit for bit).
     videos = summary["rollout_videos"]
-    assert [v["policy"] for v in videos] == ["nearest_neighbour", "nn_blind_touch"]
+    assert [v["policy"] for v in videos] == ["nearest_neighbor", "nn_blind_touch"]
     assert videos[0]["trial"] == videos[1]["trial"]
     for v in videos:
         assert (out / v["file"]).stat().st_size > 1000 and f"({v['file']})" in report
@@ -123,7 +127,7 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
 
     # start.npz is the teleop law of the demonstration, which the learning starts from, and it is
     # evaluated on the same headings and seeds as the local policy.
-    from adroit_learner_node import pickup
+    from adroit_learner_node.tasks import pickup
     from adroit_learner_node.generalize.trials import load_demo_npz
     from adroit_policy_node.episode import COMMAND_LIMIT
 
@@ -135,36 +139,36 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
                                atol=1e-9)
     start_rows, local_rows = (Study(settings).results(g, "c00") for g in ("fig12c_start", "fig12b_local"))
     assert [(r["yaw_deg"], r["seed"]) for r in start_rows] == [(r["yaw_deg"], r["seed"]) for r in local_rows]
-    assert start_rows[0]["policy"].endswith("start.npz") and len(summary["start_neighbourhood_success"]) == 2
+    assert start_rows[0]["policy"].endswith("start.npz") and len(summary["start_neighborhood_success"]) == 2
     # The local policies learn with the study's trust region: epsilon = kl_step * T at the first update.
     first = json.loads((out / "conditions" / "c00" / "run" / "metrics.jsonl").read_text().splitlines()[0])
     assert first["epsilon"] == pytest.approx(settings.kl_step * settings.horizon)
     # By default they learn over their whole cell: headings within +- half a cell of the condition
     # (7.5 deg here) and the evaluations' initial-state noise from the first iteration.
-    from adroit_learner_node.generalize.study import _local_learning
+    from adroit_learner_node.generalize.stages import local_learning
 
     run_info = json.loads((out / "conditions" / "c00" / "run" / "run.json").read_text())
-    assert run_info["yaw_spread_deg"] == pytest.approx(7.5)
+    assert run_info["heading_spread_deg"] == pytest.approx(7.5)
     job = Study(settings).learning_jobs()[0]
-    config = _local_learning(job)[1]
+    config = local_learning(job)[1]
     assert (config.init_policy.initial_state_noise, config.init_policy.robustify_from_iteration) == (
         settings.init_noise, 0)
-    # --over-budget nearest (keep is the default) reaches the local policies' trajectory update.
-    assert job["over_budget"] == "nearest" and config.traj_opt.over_budget == "nearest"
+    # over_budget: nearest (keep is the default) reaches the local policies' trajectory update.
+    assert job.over_budget == "nearest" and config.traj_opt.over_budget == "nearest"
     default_job = Study(replace(settings, over_budget=StudySettings.over_budget)).learning_jobs()[0]
-    assert _local_learning(default_job)[1].traj_opt.over_budget == "keep"
-    with pytest.raises(ValueError, match="--over-budget"):
+    assert local_learning(default_job)[1].traj_opt.over_budget == "keep"
+    with pytest.raises(ValueError, match="over_budget"):
         replace(settings, over_budget="sometimes")
-    assert "`--learn-cell`" in report
-    # The networks' data start over each condition's cell too (--nn-data-cell).
+    assert "`learn_cell: true`" in report
+    # The networks' data start over each condition's cell too (nn_data_cell).
     # Each episode starts at its own heading (within the initial-state noise, which moves the tube too).
     asked = Study(settings).data_angles(0)
     assert all(abs(a - Study(settings).angles[0]) <= 7.5 for a in asked) and np.ptp(asked) > 2.0
-    starts = [pickup.yaw_of(x[0, LAY.slice("obj_rot")]) for x in data["states"]]
+    starts = [heading_of_rotvec(x[0, LAY.slice("obj_rot")]) for x in data["states"]]
     assert starts == pytest.approx(np.radians(asked), abs=0.03)
-    assert "`--nn-data-cell`" in report
+    assert "`nn_data_cell: true`" in report
     # Each network trained twice; the kept one is the candidate with the best selection success.
-    from adroit_learner_node.generalize.study import choose_candidate
+    from adroit_learner_node.generalize.stages import choose_candidate
 
     for name in ("nn_full", "nn_blind_touch", "nn_small", "nn_proprio"):
         record = json.loads((out / "networks" / f"{name}.json").read_text())
@@ -176,19 +180,19 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
         assert len((out / "evals" / "selection" / f"{name}_seed1.jsonl").read_text().splitlines()) == 2
     first, second = (load_policy(out / "networks" / f"nn_full_seed{j}.npz") for j in (0, 1))
     assert not np.array_equal(first.weights[0], second.weights[0])  # the seeds differ
-    assert "`--nn-seeds`" in report
+    assert "`nn_seeds`" in report
     # By default the networks also take the control step: one input more than their base selector's,
     # and the deployed blind network's action changes with t alone.
     from adroit_policy_node.nn_policy import NeuralNetworkController, feature_dim
 
     blind = load_policy(out / "policies" / "nn_blind_touch.npz")
     assert blind.selector == "proprio_touch+time" and blind.input_dim == feature_dim("proprio_touch", LAY) + 1
-    assert "inputs proprio_touch+time" in report and "`--nn-time`" in report
+    assert "inputs proprio_touch+time" in report and "`nn_time: true`" in report
     controller, x = NeuralNetworkController(blind, LAY), data["states"][0][5]
     obs = {"tactile": data["tactile"][0][5]}
     assert not np.array_equal(controller.mean(5, x, obs), controller.mean(25, x, obs))
 
-    # A strategy measured as the study measures it (practice --cell): for the practised strategy
+    # A strategy measured as the study measures it (practice --cell): for the practiced strategy
     # the demonstration and the teleop law's cell trials are the study's own; another strategy
     # demonstrates differently; a directory that holds a measurement is refused.
     from adroit_learner_node.demo.operator import FRONT, TURNED, strategy_for
@@ -225,18 +229,18 @@ def test_reduced_study_writes_every_artefact_and_resumes(tmp_path, monkeypatch):
     (out / "evals" / "caveat" / "best_local.jsonl").unlink()  # an interrupted evaluation
     again = Study(replace(settings, resume=True)).run()
     assert (out / "policies" / "nn_full.npz").stat().st_mtime_ns == stamp  # finished stages are skipped
-    assert again["caveat_randomised_hand_success"] == summary["caveat_randomised_hand_success"]
+    assert again["caveat_randomized_hand_success"] == summary["caveat_randomized_hand_success"]
     assert again["nn_blind_touch_success"] == summary["nn_blind_touch_success"]
 
 
 def test_the_most_successful_candidate_network_is_kept_and_ties_go_to_the_first_seed():
-    from adroit_learner_node.generalize.study import choose_candidate
+    from adroit_learner_node.generalize.stages import choose_candidate
 
     assert choose_candidate([0.2, 0.5, 0.4]) == 1
     assert choose_candidate([0.3, 0.3, 0.1]) == 0
     with pytest.raises(ValueError):
         choose_candidate([])
-    with pytest.raises(ValueError, match="nn-seeds"):
+    with pytest.raises(ValueError, match="nn_seeds"):
         StudySettings(out=Path("x"), nn_seeds=0)
 
 
@@ -245,13 +249,13 @@ def test_cli_registers_generalize(capsys):
 
     with pytest.raises(SystemExit):
         main(["generalize", "--help"])
-    assert "--span-deg" in capsys.readouterr().out
+    help_text = capsys.readouterr().out
+    assert "--span-deg" in help_text and "--config" in help_text
 
 
 @pytest.mark.parametrize("option, value", [
     ("--conditions", "0"), ("--span-deg", "500"), ("--span-deg", "nan"), ("--trials", "0"), ("--iterations", "-3"),
-    ("--workers", "0"), ("--seed", "-1"), ("--max-epochs", "0"), ("--horizon", "0"), ("--nn-ensemble", "0"),
-    ("--videos", "5"),
+    ("--workers", "0"), ("--seed", "-1"),
 ])
 def test_a_bad_setting_is_refused_by_name_before_anything_is_written(tmp_path, capsys, option, value):
     from adroit_learner_node.cli import main
@@ -261,6 +265,98 @@ def test_a_bad_setting_is_refused_by_name_before_anything_is_written(tmp_path, c
     err = capsys.readouterr().err
     assert option in err and value in err and "StudySettings(" not in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("key, value", [("max_epochs", "0"), ("horizon", "0"), ("nn_ensemble", "0"), ("videos", "5"),
+                                        ("conditions", "ten"), ("networks[1].width", "0")])
+def test_a_bad_setting_in_the_study_file_is_refused_naming_the_key_and_the_file(tmp_path, capsys, key, value):
+    from adroit_learner_node.cli import main
+
+    config = tmp_path / "bad.yaml"
+    if key.startswith("networks"):
+        nets = [asdict(n) for n in NETWORKS]
+        nets[1]["width"] = int(value)
+        config.write_text(yaml.safe_dump({"networks": nets}))
+    else:
+        config.write_text(f"{key}: {value}\n")
+    out = tmp_path / "study"
+    assert main(["generalize", "--config", str(config), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{config}: {key}: " in err and value in err and "StudySettings(" not in err, err
+    assert not out.exists()
+
+
+def test_a_misspelt_key_in_the_study_file_is_refused_naming_it_and_the_file(tmp_path, capsys):
+    from adroit_learner_node.cli import main
+    from adroit_learner_node.generalize.settings import load_settings
+
+    config, out = tmp_path / "typo.yaml", tmp_path / "study"
+    config.write_text("conditions: 2\nconditons: 3\n")
+    with pytest.raises(ValueError, match=r"typo\.yaml: unknown key 'conditons'; did you mean 'conditions'\?"):
+        load_settings(config, out=out)
+    assert main(["generalize", "--config", str(config), "--out", str(out)]) == 2
+    assert f"{config}: unknown key 'conditons'" in capsys.readouterr().err and not out.exists()
+    nets = [asdict(n) for n in NETWORKS]
+    nets[0]["widht"] = nets[0].pop("width")
+    config.write_text(yaml.safe_dump({"networks": nets}))
+    with pytest.raises(ValueError, match=r"typo\.yaml: networks\[0\]: unknown key 'widht'; did you mean 'width'"):
+        load_settings(config, out=out)
+    config.write_text("workers: 3\n")  # the invocation's, not the study's
+    with pytest.raises(ValueError, match=r"typo\.yaml: 'workers' is given on the command line"):
+        load_settings(config, out=out)
+    assert main(["generalize", "--config", str(tmp_path / "none.yaml"), "--out", str(out)]) == 2
+    assert "none.yaml: cannot read the study file" in capsys.readouterr().err
+
+
+def test_the_default_study_file_holds_the_settings_defaults():
+    from adroit_learner_node.generalize.settings import CONFIG_KEYS, DEFAULT_CONFIG, load_settings
+
+    defaults, loaded = StudySettings(out=Path("x")), load_settings(out=Path("x"))
+    assert loaded == defaults and loaded.videos == defaults.videos and loaded.networks == NETWORKS
+    assert loaded.config_file == DEFAULT_CONFIG and loaded.identity() == defaults.identity()
+    text = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    assert text == defaults.config() and set(text) == set(CONFIG_KEYS)
+    for key, value in text.items():  # the same types too: an integer where a float goes would print otherwise
+        assert type(value) is type(defaults.config()[key]), key
+
+
+def test_study_json_echoes_the_study_file_with_the_options(tmp_path):
+    import argparse
+
+    from adroit_learner_node.generalize.study import add_arguments, settings_from_args
+
+    config, out = tmp_path / "small.yaml", tmp_path / "study"
+    config.write_text("conditions: 2\nspan_deg: 30\ntrials: 7\n")
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    settings = settings_from_args(parser.parse_args(["--config", str(config), "--out", str(out), "--trials", "3",
+                                                     "--no-videos", "--workers", "1"]))
+    assert (settings.conditions, settings.span_deg, settings.trials, settings.videos, settings.workers) == (
+        2, 30.0, 3, 0, 1)
+    Study(settings).prepare()
+    info = json.loads((out / "study.json").read_text())
+    echo = info.pop("config")
+    assert echo == {"file": str(config),
+                    "settings": {**StudySettings(out=out).config(), "conditions": 2, "span_deg": 30.0, "trials": 3,
+                                 "videos": 0}}
+    assert info == settings.identity()
+    # The echo is not the study's identity: the same settings from another file resume it.
+    other = tmp_path / "same.yaml"
+    other.write_text("conditions: 2\nspan_deg: 30.0\ntrials: 3\n")
+    Study(replace(settings, resume=True, config_file=other)).prepare()
+    assert json.loads((out / "study.json").read_text())["config"]["file"] == str(other)
+    with pytest.raises(ValueError, match=r"other settings \(trials\)"):
+        Study(replace(settings, resume=True, trials=4)).prepare()
+
+
+def test_evaluate_reads_headings_as_a_range_or_a_list_and_negative_starts():
+    from adroit_learner_node.evaluate import parse_headings
+
+    assert parse_headings("-15:15:5") == [-15, -10, -5, 0, 5, 10, 15]
+    assert parse_headings("-10,0,12.5") == [-10.0, 0.0, 12.5] and parse_headings("-7") == [-7.0]
+    for bad in ("15:-15:5", "0:10:0", "a,b", "1:2"):
+        with pytest.raises(ValueError, match="--headings"):
+            parse_headings(bad)
 
 
 def test_an_out_that_is_a_file_is_refused_by_name(tmp_path, capsys):
@@ -298,17 +394,16 @@ def test_reduced_study_with_ensembles_deploys_the_mean_of_every_training(tmp_pat
         assert all(np.array_equal(a, b) for a, b in zip(deployed.weights, ensemble(members).weights))
         record = json.loads((out / "networks" / f"{name}.json").read_text())
         assert record["ensemble_members"] == 2 and len(set(record["member_seeds"])) == 2
-        assert deployed.selector == {n.name: n.selector for n in NETWORKS}[name]  # --no-nn-time: the paper's inputs
-    assert "`--nn-ensemble`" in (out / "report.md").read_text() and summary["settings"]["nn_ensemble"] == 2
-    # --no-learn-cell: the paper's learning, every episode at the condition's heading.
-    assert json.loads((out / "conditions" / "c01" / "run" / "run.json").read_text())["yaw_spread_deg"] == 0.0
-    assert "`--no-learn-cell`" in (out / "report.md").read_text()
-    # --no-nn-data-cell: every data episode of a condition at its heading (within the initial-state noise).
-    from adroit_learner_node import pickup
+        assert deployed.selector == {n.name: n.selector for n in NETWORKS}[name]  # nn_time: false, the paper's inputs
+    assert "`nn_ensemble`" in (out / "report.md").read_text() and summary["settings"]["nn_ensemble"] == 2
+    # learn_cell: false, the paper's learning, every episode at the condition's heading.
+    assert json.loads((out / "conditions" / "c01" / "run" / "run.json").read_text())["heading_spread_deg"] == 0.0
+    assert "`learn_cell: false`" in (out / "report.md").read_text()
+    # nn_data_cell: false, every data episode of a condition at its heading (within the initial-state noise).
     from adroit_learner_node.outputs import load_npz
 
     data = load_npz(out / "conditions" / "c01" / "samples.npz")
-    starts = [pickup.yaw_of(x[0, LAY.slice("obj_rot")]) for x in data["states"]]
+    starts = [heading_of_rotvec(x[0, LAY.slice("obj_rot")]) for x in data["states"]]
     assert Study(settings).data_angles(1) == [Study(settings).angles[1]] * settings.nn_samples
     assert starts == pytest.approx([math.radians(Study(settings).angles[1])] * len(starts), abs=0.03)
     with pytest.raises(ValueError, match="choose one"):

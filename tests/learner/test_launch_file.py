@@ -5,7 +5,6 @@ each node's package and executable are in the ament index, and each parameter
 it sets is one that node declares (the nodes are instantiated to ask them).
 """
 
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 

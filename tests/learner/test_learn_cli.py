@@ -5,7 +5,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -72,29 +71,29 @@ def test_learn_lowers_the_cost_survives_kill_9_and_resumes(tmp_path, domain_id):
 def test_learn_attaches_to_a_running_graph(tmp_path, domain_id, launch):
     """--attach: the learner uses a sim and controller someone else started, in their namespace."""
     from adroit_msgs_py import names
-    from adroit_learner_node.tasks import positioning
+    from adroit_learner_node.learn import sim_node_parameters
+    from adroit_learner_node.tasks.positioning import positioning
 
     task = positioning()
-    launch("adroit_sim_node", "sim", namespace="/lab/w0", params={names.PARAM_TIMING: names.TIMING_LOCKSTEP,
-                                                                    **task.sim_params})
+    launch("adroit_sim_node", "sim", namespace="/lab/w0", params=sim_node_parameters(task.sim))
     launch("adroit_policy_node", "policy", namespace="/lab/w0",
            params={names.PARAM_TIMING: names.TIMING_LOCKSTEP, names.PARAM_STATE_LAYOUT: task.layout.name})
     out = tmp_path / "attached"
     proc = adroit(["learn", "positioning", "--attach", "--namespaces", "/lab/w0", "--iterations", "1",
-                   "--samples", "2", "--out", str(out), "--no-video", "--yaw-spread-deg", "5"], domain_id,
+                   "--samples", "2", "--out", str(out), "--no-video", "--heading-spread", "5"], domain_id,
                   tmp_path / "attach.log")
     assert proc.wait(timeout=300) == 0, (tmp_path / "attach.log").read_text()[-3000:]
     assert [r["iteration"] for r in rows(out)] == [0]
-    # The fit's predicted state spread against the samples' is reported (docs/learner_algorithm.md).
+    # The fit's predicted state spread against the samples' is reported (docs/learner.md).
     assert 0.0 < rows(out)[0]["model_spread"] < float("inf")
-    # --yaw-spread-deg reaches the learner node's parameter and its run settings.
-    assert json.loads((out / "run.json").read_text())["yaw_spread_deg"] == 5.0
+    # --heading-spread reaches the learner node's parameter and its run settings.
+    assert json.loads((out / "run.json").read_text())["heading_spread_deg"] == 5.0
     # Only the learner was started by the command: its logs directory holds the learner's log alone.
     assert sorted(p.name for p in (out / "logs").iterdir()) == ["adroit_learner.log"]
 
 
 @pytest.mark.parametrize("option, value", [("--iterations", "0"), ("--samples", "0"), ("--workers", "0"),
-                                           ("--yaw-spread-deg", "-1"), ("--yaw-spread-deg", "nan"), ("--seed", "-1")])
+                                           ("--heading-spread", "-1"), ("--heading-spread", "nan"), ("--seed", "-1")])
 def test_a_bad_learning_setting_is_refused_by_name_before_any_node_starts(tmp_path, capsys, option, value):
     from adroit_learner_node.cli import main
 
@@ -103,3 +102,25 @@ def test_a_bad_learning_setting_is_refused_by_name_before_any_node_starts(tmp_pa
     err = capsys.readouterr().err
     assert option in err and value in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["learn", "demo", "evaluate", "study", "generalize", "practice", "stats",
+                                     "render"])
+def test_every_tool_is_an_adroit_subcommand_with_its_own_help(command, capsys):
+    from adroit_learner_node.cli import COMMANDS, main
+
+    assert command in COMMANDS
+    with pytest.raises(SystemExit) as done:
+        main([command, "--help"])
+    assert done.value.code == 0
+    assert f"adroit {command}" in capsys.readouterr().out
+
+
+def test_a_value_that_begins_with_a_minus_is_a_value_not_an_option():
+    from adroit_learner_node.cli import build_parser
+
+    args = build_parser("evaluate").parse_args(["evaluate", "policy.npz", "--scene", "pickup", "--headings",
+                                                "-15:15:5", "--out", "eval"])
+    assert args.headings == "-15:15:5"
+    args = build_parser("learn").parse_args(["learn", "positioning", "--heading-spread", "-.5"])
+    assert args.heading_spread == -0.5

@@ -9,11 +9,14 @@ from adroit_msgs_py import names
 from adroit_msgs_py.payloads import LinearGaussianPolicy
 from adroit_learner_node.algorithm.config import LearnerConfig
 from adroit_learner_node.inprocess import InProcessSampleSource
+from adroit_learner_node.learn import sim_node_parameters
 from adroit_learner_node.run import LearningRun, RunSettings, close_valves
 from adroit_learner_node.sample_source import EpisodeRequest, RosSampleSource
-from adroit_learner_node.tasks import ROTATION_ANGLE_RAD, make_task, positioning, rotation
+from adroit_msgs_py import geometry
+from adroit_learner_node.tasks import make_task
+from adroit_learner_node.tasks.positioning import positioning
+from adroit_learner_node.tasks.rotation import ROTATION_ANGLE_RAD, rotation
 from adroit_policy_node.policy_files import load_policy
-from rosgraph import wait_for
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +25,7 @@ def short_task():
 
 
 def test_a_run_writes_its_outputs_and_resumes_where_it_stopped(tmp_path, short_task):
-    source = InProcessSampleSource(short_task.sim_params, short_task.layout)
+    source = InProcessSampleSource(short_task.sim, short_task.layout)
     settings = RunSettings(iterations=2, samples=3, seed=1, out_dir=tmp_path)
     rows = LearningRun(short_task, source, settings, LearnerConfig()).run()
     assert [r["iteration"] for r in rows] == [0, 1]
@@ -48,40 +51,39 @@ def test_a_run_writes_its_outputs_and_resumes_where_it_stopped(tmp_path, short_t
     source.close()
 
 
-def test_a_yaw_spread_starts_each_episode_at_its_own_heading_around_the_tasks(tmp_path):
+def test_a_heading_spread_starts_each_episode_at_its_own_heading_around_the_tasks(tmp_path):
     import math
     from dataclasses import replace
 
-    from adroit_learner_node import pickup
 
-    task = replace(make_task("pickup", "scratch", horizon=2), sim_params={
-        names.PARAM_SCENE: "pickup", names.PARAM_INITIAL_YAW: math.radians(30.0)})
-    source = InProcessSampleSource(task.sim_params, task.layout)
-    spread = LearningRun(task, source, RunSettings(1, 6, 3, tmp_path / "a", yaw_spread_deg=9.0), LearnerConfig())
-    yaws = [r.object_yaw_rad for r in spread.requests(0)]
+    scratch = make_task("pickup", "scratch", horizon=2)
+    task = replace(scratch, sim=replace(scratch.sim, heading_rad=math.radians(30.0)))
+    source = InProcessSampleSource(task.sim, task.layout)
+    spread = LearningRun(task, source, RunSettings(1, 6, 3, tmp_path / "a", heading_spread_deg=9.0), LearnerConfig())
+    yaws = [r.heading_rad for r in spread.requests(0)]
     assert all(math.radians(21.0) <= y <= math.radians(39.0) for y in yaws)
-    assert len(set(yaws)) == 6 and yaws != [r.object_yaw_rad for r in spread.requests(1)]
-    again = LearningRun(task, source, RunSettings(1, 6, 3, tmp_path / "b", yaw_spread_deg=9.0), LearnerConfig())
-    assert [r.object_yaw_rad for r in again.requests(0)] == yaws
-    assert json.loads((tmp_path / "a" / "run.json").read_text())["yaw_spread_deg"] == 9.0
+    assert len(set(yaws)) == 6 and yaws != [r.heading_rad for r in spread.requests(1)]
+    again = LearningRun(task, source, RunSettings(1, 6, 3, tmp_path / "b", heading_spread_deg=9.0), LearnerConfig())
+    assert [r.heading_rad for r in again.requests(0)] == yaws
+    assert json.loads((tmp_path / "a" / "run.json").read_text())["heading_spread_deg"] == 9.0
     # The heading reaches the physics: each sample's tube starts where its request said (within the
     # mocap noise, 0.15 deg measured; the spread is 18 deg wide).
     rot = task.layout.slice("obj_rot")
     requests = spread.requests(0)[:2]
     for request, sample in zip(requests, source.collect(spread.policy(), requests)):
-        assert pickup.yaw_of(sample.states[0, rot]) == pytest.approx(request.object_yaw_rad, abs=0.01)  # mocap noise
+        assert geometry.heading_of_rotvec(sample.states[0, rot]) == pytest.approx(request.heading_rad, abs=0.01)  # mocap noise
     plain = LearningRun(task, source, RunSettings(1, 2, 3, tmp_path / "c"), LearnerConfig())
-    assert [r.object_yaw_rad for r in plain.requests(0)] == [None, None]
+    assert [r.heading_rad for r in plain.requests(0)] == [None, None]
     source.close()
-    with pytest.raises(ValueError, match="yaw_spread_deg"):
-        RunSettings(1, 1, 0, tmp_path, yaw_spread_deg=float("nan"))
+    with pytest.raises(ValueError, match="heading_spread_deg"):
+        RunSettings(1, 1, 0, tmp_path, heading_spread_deg=float("nan"))
 
 
 def test_tasks_and_variants_are_named_as_documented():
     for variant in ("assisted", "against"):
         for target in ("curl", "point"):
             task = make_task("positioning", variant, target=target)
-            assert task.sim_params["gravity"] == variant and task.layout.dim == 88
+            assert task.sim.gravity == variant and task.layout.dim == 88
     for variant in ("cw", "ccw", "cw-ccw", "cw-no-wrist", "horizontal-cw", "horizontal-ccw"):
         task = rotation(variant)
         assert task.layout.dim == 100 and task.horizon == 100
@@ -122,7 +124,7 @@ def test_closed_valves_hold_the_wrist():
 def test_ros_and_in_process_sources_give_identical_samples(launch, ros_node, short_task):
     """Parity: the same policy and seeds through the lockstep graph and in process."""
     ns = names.DEFAULT_NAMESPACE
-    launch("adroit_sim_node", "sim", params={names.PARAM_TIMING: names.TIMING_LOCKSTEP, **short_task.sim_params})
+    launch("adroit_sim_node", "sim", params=sim_node_parameters(short_task.sim))
     launch("adroit_policy_node", "policy", params={names.PARAM_TIMING: names.TIMING_LOCKSTEP,
                                                    names.PARAM_STATE_LAYOUT: short_task.layout.name})
     rng = np.random.default_rng(3)
@@ -134,7 +136,7 @@ def test_ros_and_in_process_sources_give_identical_samples(launch, ros_node, sho
     ros = RosSampleSource(ros_node.node, [ns], timeout_s=60)
     ros.wait_ready()
     via_ros = ros.collect(policy, requests)
-    local = InProcessSampleSource(short_task.sim_params, short_task.layout)
+    local = InProcessSampleSource(short_task.sim, short_task.layout)
     in_process = local.collect(policy, requests)
     for a, b in zip(via_ros, in_process):
         assert not isinstance(a, Exception), a

@@ -1,4 +1,5 @@
-"""The tube pickup: scripted operator, success rule, learning from a demonstration, evaluation, recording."""
+"""The tube pickup: scripted operator and its strategy library, practice, success rule, learning from a
+demonstration, evaluation, recording."""
 
 from __future__ import annotations
 
@@ -6,13 +7,13 @@ import math
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from adroit_msgs_py.layout import HAND_OBJECT
-from adroit_learner_node import pickup
+from adroit_learner_node.tasks import pickup
+from adroit_learner_node.demo.library import load_library
 from adroit_learner_node.demo.operator import demonstrate
 
 LAY = HAND_OBJECT
@@ -25,7 +26,7 @@ def demo0():
 
 
 def end_state(z: float = 0.10, tilt: float = 0.0, yaw: float = 0.0, speed: float = 0.0, frames: int = 6):
-    """(frames, 100) states with the tube centre at height z, tilted about y and turned about z."""
+    """(frames, 100) states with the tube center at height z, tilted about y and turned about z."""
     x = np.zeros((frames, LAY.dim))
     x[:, LAY.slice("obj_pos")] = [0.01, 0.11, z]
     from scipy.spatial.transform import Rotation
@@ -59,43 +60,116 @@ def test_scripted_operator_lifts_the_tube_at_its_own_angle(demo0):
         assert min(outcome.end_heights_m) > 0.07 and d.T == 120 and d.u.shape == (120, 40)  # rule: 0.06
 
 
-def test_every_strategy_lifts_the_tube_at_the_heading_it_was_practised_at():
-    """The operator's table is honest: each entry succeeds where it says it was found (the one
-    at +81°, searched at +85° with offsets of ±4°, succeeds from 72° to 84° noise-free; its cell
-    is tested below), and a heading gets the strategy practised nearest to it."""
-    from adroit_learner_node.demo.operator import STRATEGIES, ScriptedOperator, heading_distance_deg, strategy_for
+@pytest.fixture(scope="module")
+def rehearsal():
+    """One in-process driver that plays strategies at headings (`practice.rehearse`)."""
+    from adroit_learner_node.demo.practice.rehearse import Rehearsal
 
-    assert len(STRATEGIES) >= 8 and min(h for h, _ in STRATEGIES) <= -60
-    for heading, strategy in STRATEGIES:
-        assert strategy_for(math.radians(heading)) is strategy
-        yaw = math.radians(heading)
-        outcome = pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=strategy)).x, LAY)
-        assert outcome.success, (heading, outcome)
+    return Rehearsal()
+
+
+@pytest.mark.parametrize("entry", load_library(), ids=lambda e: f"{e.heading_deg:g}deg")
+def test_each_library_strategy_picks_the_tube_up_at_its_heading_and_meets_its_floor(entry, rehearsal):
+    """The operator's strategy library is honest: each entry's strategy, played at the heading it
+    was practiced at (its demonstration through the in-process driver, no noise), lifts the tube
+    square to x, and it is the strategy the operator chooses there; where the entry's floor is a
+    rate over rollouts (under the teleop over its cell, with initial-state noise), at least that
+    share of them succeed (a rollout whose physics diverged fails). Contact makes a rollout's outcome
+    depend on the last digits of the arithmetic, which differ between machines: a floor leaves a
+    rollout's margin below what the strategy achieved where it was found."""
+    from adroit_learner_node.demo.operator import ScriptedOperator, strategy_for
+
+    yaw = math.radians(entry.heading_deg)
+    assert strategy_for(yaw) == entry.strategy
+    outcome = pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=entry.strategy)).x, LAY)
+    assert outcome.success, (entry.heading_deg, outcome)
+    if not entry.floor.is_demonstration:
+        successes = rehearsal.successes(entry.strategy, entry.heading_deg, entry.floor)
+        assert successes >= entry.floor.least(), (entry.heading_deg, successes, entry.floor)
+
+
+def test_a_heading_gets_the_strategy_practiced_nearest_to_it_a_tube_having_no_front():
+    """Between two practiced headings the nearer one's strategy is chosen; a tube has no front, so
+    past the end of the range the nearest lies across it (89 deg is 2 deg from -89), and at the
+    heading as far from both ends (+-90 deg, the same tube) the tie goes to the lower heading."""
+    from adroit_learner_node.demo.operator import STRATEGIES, strategy_for
+    from adroit_msgs_py.geometry import heading_distance_deg
+
+    headings = [h for h, _ in STRATEGIES]
     by_heading = dict(STRATEGIES)
-    for heading in (75.0, 84.0):
-        yaw = math.radians(heading)
-        assert pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=by_heading[81.0])).x, LAY).success
-    assert strategy_for(math.radians(-50.0)) is by_heading[-45.0]
-    assert strategy_for(math.radians(6.0)) is by_heading[9.0]
-    # A tube has no front: near +-90 deg the nearest strategy may lie across the end of the range.
-    for heading in (80.0, 89.0, -89.0):
-        nearest = min(by_heading, key=lambda h: (heading_distance_deg(h, heading), h))
-        assert strategy_for(math.radians(heading)) is by_heading[nearest]
-    assert strategy_for(math.radians(89.0)) is by_heading[81.0]
-    # 90 deg is 9 deg from both 81 and -81: a tie goes to the lower heading
-    assert strategy_for(math.radians(-89.0)) is strategy_for(math.radians(90.0)) is by_heading[-81.0]
-    assert pickup.evaluate(demonstrate(math.radians(90.0)).x, LAY).success  # the -81 deg strategy, at -90 deg
+
+    def chosen(deg):
+        return strategy_for(math.radians(deg))
+
+    for a, b in list(zip(headings, headings[1:])) + [(headings[-1], headings[0] + 180.0)]:
+        assert chosen(a + 0.4 * (b - a)) is by_heading[a], (a, b)
+        assert chosen(a + 0.6 * (b - a)) is by_heading[b if b in by_heading else b - 180.0], (a, b)
+    first, last = headings[0], headings[-1]
+    nearest = min((first, last), key=lambda h: (heading_distance_deg(h, 90.0), h))
+    assert chosen(90.0) is chosen(-90.0) is by_heading[nearest]
+    assert pickup.evaluate(demonstrate(math.radians(90.0)).x, LAY).success  # that strategy, across the end
     assert heading_distance_deg(89.0, -89.0) == pytest.approx(2.0) and heading_distance_deg(-81.0, 9.0) == 90.0
     assert heading_distance_deg(45.0, 225.0) == 0.0 and heading_distance_deg(10.0, -20.0) == 30.0
 
 
+def test_the_strategy_library_reads_back_what_it_writes_and_refuses_a_bad_entry_by_name(tmp_path):
+    """The operator plays the package's library (demo/data/strategies.yaml); an entry lists the
+    `Strategy` fields that differ from the defaults, at full precision, so a library written and
+    read back is the same, bit for bit; `with_entry` adds an entry or replaces the one at its
+    heading (a tube has no front); an unknown or missing field, a value that is not a finite
+    number or a heading given twice is refused by a ValueError naming the entry and the field."""
+    import copy
+    import re
+
+    import yaml
+
+    from adroit_learner_node.demo.library import (LIBRARY_PATH, Floor, LibraryEntry, dump_library, load_library,
+                                                  parse_library, with_entry)
+    from adroit_learner_node.demo.operator import FRONT, STRATEGIES
+
+    entries = load_library()
+    assert load_library(LIBRARY_PATH) == entries and tuple((e.heading_deg, e.strategy) for e in entries) == STRATEGIES
+    assert next(e for e in entries if e.heading_deg == 0.0).strategy == FRONT
+    path = tmp_path / "library.yaml"
+    path.write_text(dump_library(entries))
+    again = load_library(path)
+    assert again == entries
+    for a, b in zip(again, entries):
+        assert [v.hex() for v in a.strategy.__dict__.values()] == [v.hex() for v in b.strategy.__dict__.values()]
+    added = with_entry(entries, LibraryEntry(30.0, FRONT, None, Floor()))
+    assert len(added) == len(entries) + 1 and [e.heading_deg for e in added] == sorted(e.heading_deg for e in added)
+    replaced = with_entry(entries, LibraryEntry(entries[0].heading_deg + 180.0, FRONT, "adroit practice", Floor(0.5)))
+    assert len(replaced) == len(entries) and replaced[-1].strategy == FRONT and replaced[:-1] == entries[1:]
+
+    data = yaml.safe_load(dump_library(entries[:2]))
+    where = f"lib.yaml: entry 0 (heading_deg {entries[0].heading_deg})"
+
+    def refused(change, message):
+        bad = copy.deepcopy(data)
+        change(bad["strategies"][0])
+        with pytest.raises(ValueError, match=re.escape(message)):
+            parse_library(bad, "lib.yaml")
+
+    refused(lambda e: e.update(color="red"), f"{where}: unknown field 'color'")
+    refused(lambda e: e.pop("floor"), f"{where}: missing field 'floor'")
+    refused(lambda e: e["parameters"].update(elbow=0.1), f"{where}: unknown field 'parameters.elbow'")
+    refused(lambda e: e["parameters"].update(lift=float("nan")), f"{where}: field 'parameters.lift' must be a finite")
+    refused(lambda e: e["parameters"].update(lift="-0.6"), f"{where}: field 'parameters.lift' must be a finite")
+    refused(lambda e: e["floor"].pop("seeds"), f"{where}: missing field 'floor.seeds'")
+    refused(lambda e: e["floor"].update(rate=1.5), f"{where}: field 'floor.rate' must be in [0, 1]")
+    refused(lambda e: e["floor"].update(noise=float("inf")), f"{where}: field 'floor.noise' must be a finite")
+    refused(lambda e: e.update(heading_deg=entries[1].heading_deg + 180.0), "are the same heading")
+    with pytest.raises(ValueError, match="expected a mapping with the one field 'strategies'"):
+        parse_library([], "lib.yaml")
+
+
 def test_replayed_demonstration_reproduces_it(demo0):
-    from adroit_learner_node.demo.operator import pickup_sim_params
+    from adroit_learner_node.demo.operator import pickup_settings
     from adroit_learner_node.demo.replay import replay_policy
     from adroit_learner_node.inprocess import InProcessSampleSource
     from adroit_learner_node.sample_source import EpisodeRequest
 
-    source = InProcessSampleSource(pickup_sim_params(0.0), LAY)
+    source = InProcessSampleSource(pickup_settings(0.0), LAY)
     sample = source.run(replay_policy(demo0), EpisodeRequest(noise_seed=0, noise_scale=0.0))
     np.testing.assert_array_equal(sample.states, demo0.x)
 
@@ -107,16 +181,16 @@ def test_short_learning_from_the_demonstration_raises_the_lift(demo0, tmp_path):
 
     task = make_task("pickup", "demo", demo=demo0)
     config = pickup.learner_config()
-    # From the open-loop commands (the paper's initialisation) the noisy samples start low and rise.
+    # From the open-loop commands (the paper's initialization) the noisy samples start low and rise.
     # Five samples an iteration make one iteration's mean lift noisy (it can fall for an iteration):
     # the last two iterations' mean is compared with the first's.
-    run = LearningRun(task, InProcessSampleSource(task.sim_params, task.layout), RunSettings(5, 5, 0, tmp_path),
+    run = LearningRun(task, InProcessSampleSource(task.sim, task.layout), RunSettings(5, 5, 0, tmp_path),
                       config, initial=pickup.demo_learner(config, task, demo0, init="commands"))
     rows = run.run()
     assert np.mean([r["lift_height_m"] for r in rows[-2:]]) > rows[0]["lift_height_m"] + 0.01
     assert (tmp_path / "policy.npz").exists() and (tmp_path / "learning_curve.png").exists()
     # From the teleop law (the default) the first samples already lift the tube, and learning keeps it.
-    run = LearningRun(task, InProcessSampleSource(task.sim_params, task.layout), RunSettings(3, 5, 0, tmp_path / "t"),
+    run = LearningRun(task, InProcessSampleSource(task.sim, task.layout), RunSettings(3, 5, 0, tmp_path / "t"),
                       config, initial=pickup.demo_learner(config, task, demo0))
     rows = run.run()
     assert rows[0]["success_rate"] >= 0.6 and rows[-1]["lift_height_m"] > 0.08
@@ -135,7 +209,7 @@ def test_evaluation_is_deterministic_for_a_seed(demo0, tmp_path):
     assert a == b
     summary = evaluate.summarize(a, path, "policy", "pickup_scratch", {})
     assert summary["trials"] == 4 and 0.0 <= summary["success_rate"] <= 1.0
-    assert evaluate.parse_angles("-15:15:5") == [-15, -10, -5, 0, 5, 10, 15]
+    assert evaluate.parse_headings("-15:15:5") == [-15, -10, -5, 0, 5, 10, 15]
 
 
 def test_scripted_recording_through_the_lockstep_graph_is_the_in_process_demonstration(domain_id, tmp_path, demo0):
@@ -150,13 +224,13 @@ def test_scripted_recording_through_the_lockstep_graph_is_the_in_process_demonst
     out = tmp_path / "demo.mcap"
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     done = subprocess.run([sys.executable, "-m", "adroit_learner_node.cli", "demo", "record", "--operator",
-                           "scripted", "--angle", "0", "--out", str(out)], env=env, capture_output=True,
+                           "scripted", "--heading", "0", "--out", str(out)], env=env, capture_output=True,
                           text=True, timeout=180)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "picked the tube up" in done.stdout
     demo = load_demo(out)
-    assert demo.T == demo0.T and demo.object_yaw_rad == 0.0 and demo.meta["adroit/operator"] == "scripted"
-    assert demo.meta[TIMING_KEY] == "lockstep"
+    assert demo.T == demo0.T and demo.heading == 0.0 and demo.metadata["adroit/operator"] == "scripted"
+    assert demo.metadata[TIMING_KEY] == "lockstep"
     np.testing.assert_array_equal(demo.u, demo0.u)
     np.testing.assert_array_equal(demo.glove, demo0.glove)
     np.testing.assert_array_equal(demo.x, demo0.x)
@@ -170,38 +244,44 @@ def test_scripted_recording_through_the_lockstep_graph_is_the_in_process_demonst
     assert np.all(np.diff(resampled.t_ns) == 50_000_000)
 
 
-def test_practice_plays_a_strategy_as_the_demonstration_does_and_keeps_the_better_one():
-    from adroit_learner_node.demo import practice
-    from adroit_learner_node.demo.operator import FRONT, ScriptedOperator
+def practice_cli(*argv: str) -> int:
+    """``adroit practice ARGV`` (the exit status; an error is printed to stderr)."""
+    from adroit_learner_node.cli import main
 
-    rehearsal = practice.Rehearsal()
+    return main(["practice", *argv])
+
+
+def test_practice_plays_a_strategy_as_the_demonstration_does_and_keeps_the_better_one():
+    from adroit_learner_node.demo.operator import FRONT, ScriptedOperator
+    from adroit_learner_node.demo.practice import rehearse, search
+
+    rehearsal = rehearse.Rehearsal()
     for heading in (0.0, -30.0):
         yaw = math.radians(heading)
         outcome, _ = rehearsal.play(FRONT, heading)
         assert outcome == pickup.evaluate(demonstrate(yaw, ScriptedOperator(yaw, strategy=FRONT)).x, LAY)
-    assert practice.rollout_score(rehearsal.play(FRONT, 0.0)) > 5.0 > practice.rollout_score(None)
+    assert rehearse.rollout_score(rehearsal.play(FRONT, 0.0)) > 5.0 > rehearse.rollout_score(None)
     lines = []
-    strategy, score = practice.practise(0.0, budget=3, report=lines.append)
-    assert score >= practice.rollout_score(rehearsal.play(FRONT, 0.0)) and lines[0].startswith("start")
-    assert all(lo <= getattr(strategy, k) <= hi for k, (lo, hi) in practice.BOUNDS.items())
+    strategy, score = search.practice_heading(0.0, budget=3, report=lines.append)
+    assert score >= rehearse.rollout_score(rehearsal.play(FRONT, 0.0)) and lines[0].startswith("start")
+    assert all(lo <= getattr(strategy, k) <= hi for k, (lo, hi) in search.BOUNDS.items())
 
 
 def test_practice_cell_measures_a_strategy_at_a_study_condition_and_refuses_any_other_heading(tmp_path, capsys):
     import json
+    import re
 
-    from adroit_learner_node.demo import practice
-
-    with pytest.raises(SystemExit, match=r"--heading 80: .*-81, -63, .* 81 deg"):
-        practice.main(["--heading", "80", "--cell", str(tmp_path / "no")])
+    assert practice_cli("--heading", "80", "--cell", str(tmp_path / "no")) == 2
+    assert re.search(r"adroit practice: --heading 80: .*-81, -63, .* 81 deg", capsys.readouterr().err)
     assert not (tmp_path / "no").exists()
-    assert practice.main(["--heading", "-9", "--cell", str(tmp_path / "cell"), "--trials", "3"]) == 0
+    assert practice_cli("--heading", "-9", "--cell", str(tmp_path / "cell"), "--trials", "3") == 0
     record = json.loads((tmp_path / "cell" / "cell.json").read_text())
     start = record["groups"]["fig12c_start"]
     assert record["condition"] == 4 and record["strategy"] is None and start["trials"] == 3
     assert sum(b for _, b in start["by_part"]) == 3 and sum(a for a, _ in start["by_part"]) == round(3 * start["success"])
     assert "condition c04 at -9 deg (cell -18 to 0 deg, study seed 0)" in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="already holds a measurement"):
-        practice.main(["--heading", "-9", "--cell", str(tmp_path / "cell"), "--trials", "3"])
+    assert practice_cli("--heading", "-9", "--cell", str(tmp_path / "cell"), "--trials", "3") == 2
+    assert "already holds a measurement" in capsys.readouterr().err
 
 
 def test_coordinate_search_climbs_a_known_separable_score_one_parameter_at_a_time():
@@ -212,30 +292,30 @@ def test_coordinate_search_climbs_a_known_separable_score_one_parameter_at_a_tim
     refused."""
     import dataclasses
 
-    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT
 
     names = ("lift", "curl_mcp", "turn2")
-    target = {k: getattr(FRONT, k) + 1.5 * practice.STEP[k] for k in names}
+    target = {k: getattr(FRONT, k) + 1.5 * search.STEP[k] for k in names}
 
     def score(s):
-        return -sum(((getattr(s, k) - target[k]) / practice.STEP[k]) ** 2 for k in names)
+        return -sum(((getattr(s, k) - target[k]) / search.STEP[k]) ** 2 for k in names)
 
     lines, kept = [], []
-    one, one_score = practice.coordinate_search(score, FRONT, names, passes=1, report=lines.append,
+    one, one_score = search.coordinate_search(score, FRONT, names, passes=1, report=lines.append,
                                                 keep=lambda s, v: kept.append(v))
     for k in names:
-        assert getattr(one, k) == pytest.approx(getattr(FRONT, k) + practice.STEP[k])
+        assert getattr(one, k) == pytest.approx(getattr(FRONT, k) + search.STEP[k])
     assert one_score == pytest.approx(-3 * 0.25) and kept == sorted(kept) and len(kept) == 3
     assert lines[0].startswith("start") and len(lines) == 1 + 2 * len(names)
-    two, two_score = practice.coordinate_search(score, FRONT, names, passes=2, report=lambda _: None)
+    two, two_score = search.coordinate_search(score, FRONT, names, passes=2, report=lambda _: None)
     assert two_score == pytest.approx(0.0)
-    untouched = set(practice.STEP) - set(names)
+    untouched = set(search.STEP) - set(names)
     assert all(getattr(two, k) == getattr(FRONT, k) for k in untouched)
-    flat, flat_score = practice.coordinate_search(lambda s: 1.0, FRONT, names, report=lambda _: None)
+    flat, flat_score = search.coordinate_search(lambda s: 1.0, FRONT, names, report=lambda _: None)
     assert flat == FRONT and flat_score == 1.0
     with pytest.raises(ValueError, match="params"):
-        practice.coordinate_search(score, FRONT, ("no_such",))
+        search.coordinate_search(score, FRONT, ("no_such",))
     assert dataclasses.asdict(two).keys() == dataclasses.asdict(FRONT).keys()
 
 
@@ -245,17 +325,17 @@ def test_coordinate_search_keeps_a_move_only_if_the_confirming_score_agrees():
     refused and the search goes on from the current strategy, while a move both scores reward
     (`curl_mcp`) is kept; every confirmation is reported, and the confirming score is computed
     only for the start and for winning candidates."""
-    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT
 
     names = ("lift", "curl_mcp")
-    target = FRONT.curl_mcp + practice.STEP["curl_mcp"]
+    target = FRONT.curl_mcp + search.STEP["curl_mcp"]
 
     def genuine(s):
-        return -((s.curl_mcp - target) / practice.STEP["curl_mcp"]) ** 2
+        return -((s.curl_mcp - target) / search.STEP["curl_mcp"]) ** 2
 
     def score(s):
-        return genuine(s) + 5.0 * (s.lift - FRONT.lift) / practice.STEP["lift"]
+        return genuine(s) + 5.0 * (s.lift - FRONT.lift) / search.STEP["lift"]
 
     confirmed, lines = [], []
 
@@ -263,12 +343,12 @@ def test_coordinate_search_keeps_a_move_only_if_the_confirming_score_agrees():
         confirmed.append(s)
         return genuine(s) - abs(s.lift - FRONT.lift)
 
-    best, value = practice.coordinate_search(score, FRONT, names, report=lines.append, confirm=confirm)
+    best, value = search.coordinate_search(score, FRONT, names, report=lines.append, confirm=confirm)
     assert best.lift == FRONT.lift and best.curl_mcp == pytest.approx(target) and value == pytest.approx(0.0)
     assert len(confirmed) == 3 and confirmed[0] == FRONT
     assert any(line.startswith("pass 1: lift") and line.endswith("refused") for line in lines)
     assert any(line.startswith("pass 1: curl_mcp") and line.endswith("kept") for line in lines)
-    unconfirmed, _ = practice.coordinate_search(score, FRONT, names, report=lambda _: None)
+    unconfirmed, _ = search.coordinate_search(score, FRONT, names, report=lambda _: None)
     assert unconfirmed.lift > FRONT.lift  # without the confirmation the decoy is taken
 
 
@@ -280,13 +360,13 @@ def test_coordinate_search_does_not_score_a_candidate_that_plays_as_the_current_
     (`alike=None`) every candidate is scored, as before it."""
     import dataclasses
 
-    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT
 
     rolled = dataclasses.replace(FRONT, roll=-0.3)
-    assert practice.plays_alike(FRONT, dataclasses.replace(FRONT, roll_start_s=4.0, roll_s=0.8, turn_s=0.5))
-    assert not practice.plays_alike(rolled, dataclasses.replace(rolled, roll_start_s=4.0))
-    assert not practice.plays_alike(FRONT, rolled)
+    assert search.plays_alike(FRONT, dataclasses.replace(FRONT, roll_start_s=4.0, roll_s=0.8, turn_s=0.5))
+    assert not search.plays_alike(rolled, dataclasses.replace(rolled, roll_start_s=4.0))
+    assert not search.plays_alike(FRONT, rolled)
     names = ("roll", "roll_start_s", "roll_s", "turn_s")
     for start, expected in ((FRONT, {"roll": 4}), (rolled, {"roll": 4, "roll_start_s": 4, "roll_s": 4})):
         scored, lines = [], []
@@ -295,12 +375,12 @@ def test_coordinate_search_does_not_score_a_candidate_that_plays_as_the_current_
             scored.append(next((k for k in names if getattr(s, k) != getattr(start, k)), None))
             return 0.0
 
-        best, _ = practice.coordinate_search(score, start, names, report=lines.append, start_score=0.0)
+        best, _ = search.coordinate_search(score, start, names, report=lines.append, start_score=0.0)
         assert best == start
         assert {k: scored.count(k) for k in set(scored)} == expected
         assert sum("4 playing as the current strategy, not scored" in line for line in lines) == 4 - len(expected)
     everything = []
-    practice.coordinate_search(lambda s: everything.append(s) or 0.0, FRONT, names, report=lambda _: None,
+    search.coordinate_search(lambda s: everything.append(s) or 0.0, FRONT, names, report=lambda _: None,
                                start_score=0.0, alike=None)
     assert len(everything) == 4 * len(names)
 
@@ -308,34 +388,42 @@ def test_coordinate_search_does_not_score_a_candidate_that_plays_as_the_current_
 def test_practice_cell_method_scores_candidates_by_the_cell_measure_and_writes_the_best(tmp_path, capsys):
     """``--method cell`` scores each candidate by `measure_cell` (two trials of study seed 3 here, one
     parameter, one step) and confirms a winner on study seed 4's: the start's scores are the cell
-    measures of the start, and ``--out`` holds a strategy scoring more; a heading off the study's
+    measures of the library's strategy at the heading, and ``--out`` holds the library entry of a
+    strategy scoring at least as much, with the command that found it; a heading off the study's
     conditions, an unknown parameter, a bad ``--trials`` and a confirming seed equal to the
     search's are refused by name."""
-    import json
+    import re
+    import shlex
 
-    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.library import load_library
     from adroit_learner_node.demo.operator import STRATEGIES
+    from adroit_learner_node.demo.practice import cell
 
-    out = tmp_path / "best.json"
-    assert practice.main(["--heading", "-9", "--method", "cell", "--params", "lift", "--steps", "0.5",
-                          "--trials", "2", "--out", str(out)]) == 0
+    out = tmp_path / "library.yaml"
+    assert practice_cli("--heading", "-9", "--method", "cell", "--params", "lift", "--steps", "0.5",
+                        "--trials", "2", "--out", str(out)) == 0
     printed = capsys.readouterr().out
-    start = practice.cell_scorer(-9.0, 3, 2)(dict(STRATEGIES)[-9.0])
-    confirming = practice.cell_scorer(-9.0, 4, 2)(dict(STRATEGIES)[-9.0])
+    practiced = dict(STRATEGIES)[-9.0]
+    start = cell.cell_scorer(-9.0, 3, 2)(practiced)
+    confirming = cell.cell_scorer(-9.0, 4, 2)(practiced)
     assert f"start: score {start:.3f}" in printed and "pass 1, lift from" in printed
     assert f"start: confirming score {confirming:.3f}" in printed
     assert "% of the cell's 2 trials (study seed 3)" in printed
-    if out.exists():  # written only when a candidate beat the start
-        assert json.loads(out.read_text())["score"] > start
-        practice.load_strategy(out)
-    with pytest.raises(SystemExit, match=r"--heading 80: .*-81, -63, .* 81 deg"):
-        practice.main(["--heading", "80", "--method", "cell", "--trials", "2"])
-    with pytest.raises(SystemExit, match="--params: unknown"):
-        practice.main(["--heading", "-9", "--method", "cell", "--params", "elbow", "--trials", "2"])
-    with pytest.raises(SystemExit, match="--method cell: .*--trials"):
-        practice.main(["--heading", "-9", "--method", "cell", "--trials", "0"])
-    with pytest.raises(SystemExit, match="--confirm-seed 3: must differ"):
-        practice.main(["--heading", "-9", "--method", "cell", "--confirm-seed", "3", "--trials", "2"])
+    (entry,) = load_library(out)
+    assert entry.heading_deg == -9.0 and entry.floor.is_demonstration
+    assert entry.command == ("adroit practice --heading -9 --method cell --params lift --steps 0.5 --trials 2 --out "
+                             + shlex.quote(str(out)))
+    if entry.strategy != practiced:  # a candidate beat the start
+        assert cell.cell_scorer(-9.0, 3, 2)(entry.strategy) > start
+    for argv, message in ((["--heading", "80", "--method", "cell", "--trials", "2"],
+                           r"--heading 80: .*-81, -63, .* 81 deg"),
+                          (["--heading", "-9", "--method", "cell", "--params", "elbow", "--trials", "2"],
+                           "--params: unknown"),
+                          (["--heading", "-9", "--method", "cell", "--trials", "0"], "--method cell: .*trials"),
+                          (["--heading", "-9", "--method", "cell", "--confirm-seed", "3", "--trials", "2"],
+                           "--confirm-seed 3: must differ")):
+        assert practice_cli(*argv) == 2
+        assert re.search(message, capsys.readouterr().err), argv
 
 
 def test_cma_search_finds_the_optimum_of_a_known_quadratic_within_the_bounds():
@@ -344,51 +432,70 @@ def test_cma_search_finds_the_optimum_of_a_known_quadratic_within_the_bounds():
     point stays within `BOUNDS`."""
     import dataclasses
 
-    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT, STRATEGIES
 
     for _, s in STRATEGIES:
-        np.testing.assert_allclose(dataclasses.astuple(practice.from_vector(practice.to_vector(s))),
+        np.testing.assert_allclose(dataclasses.astuple(search.from_vector(search.to_vector(s))),
                                    dataclasses.astuple(s), rtol=1e-12, atol=1e-15)
     target = dict(STRATEGIES)[-45.0]
-    z_star = practice.to_vector(target)
+    z_star = search.to_vector(target)
     lines = []
-    best, score = practice.cma_search(lambda s: -float(np.sum((practice.to_vector(s) - z_star) ** 2)), FRONT,
+    best, score = search.cma_search(lambda s: -float(np.sum((search.to_vector(s) - z_star) ** 2)), FRONT,
                                       generations=150, popsize=12, sigma=1.0, seed=3, report=lines.append)
-    assert np.max(np.abs(practice.to_vector(best) - z_star)) < 0.05 and score > -0.01
+    assert np.max(np.abs(search.to_vector(best) - z_star)) < 0.05 and score > -0.01
     assert lines[0].startswith("start") and len(lines) == 151
-    far = practice.from_vector(np.full(len(practice.STEP), 100.0))
-    assert all(lo - 1e-12 <= getattr(far, k) <= hi + 1e-12 for k, (lo, hi) in practice.BOUNDS.items())
+    far = search.from_vector(np.full(len(search.STEP), 100.0))
+    assert all(lo - 1e-12 <= getattr(far, k) <= hi + 1e-12 for k, (lo, hi) in search.BOUNDS.items())
 
 
 def test_practice_writes_its_strategy_and_a_later_search_starts_from_it(tmp_path, capsys):
-    """``--out`` writes the best strategy as JSON, ``--start`` reads it back (a CMA search of one
-    generation keeps its start when no candidate beats it), and a bad file is refused by name."""
-    import dataclasses
-    import json
+    """``--out`` writes the best strategy as a library entry (its parameters, the command and the
+    floor: here its demonstration), ``--start`` reads a library's entry back (a CMA search of one
+    generation keeps its start when no candidate beats it), an entry written into a library
+    replaces only the one at its heading, and a bad file is refused by name."""
+    import re
 
-    from adroit_learner_node.demo import practice
-    from adroit_learner_node.demo.operator import FRONT
+    from adroit_learner_node.demo.library import LIBRARY_PATH, Floor, LibraryEntry, dump_library, load_library
+    from adroit_learner_node.demo.operator import FRONT, STRATEGIES
+    from adroit_learner_node.demo.practice import cli, rehearse, search
 
-    first = tmp_path / "first.json"
-    first.write_text(json.dumps({"strategy": dataclasses.asdict(FRONT)}))
-    assert practice.load_strategy(first) == FRONT
-    out = tmp_path / "best.json"
-    assert practice.main(["--heading", "0", "--method", "cma", "--budget", "1", "--popsize", "2",
-                          "--start", str(first), "--out", str(out), "--seed", "1"]) == 0
-    record = json.loads(out.read_text())
-    best = practice.load_strategy(out)
-    assert record["heading_deg"] == 0 and record["score"] >= practice.rollout_score(practice.Rehearsal().play(FRONT, 0.0))
-    assert repr(best) in capsys.readouterr().out
-    bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"strategy": {**dataclasses.asdict(FRONT), "lift": float("nan")}}))
-    with pytest.raises(SystemExit, match="bad.json: not a strategy file .*finite"):
-        practice.load_strategy(bad)
-    bad.write_text(json.dumps({"strategy": {"lift": 1.0}}))
-    with pytest.raises(SystemExit, match="expected the fields"):
-        practice.load_strategy(bad)
+    first = tmp_path / "first.yaml"
+    first.write_text(dump_library([LibraryEntry(0.0, FRONT, None, Floor())]))
+    assert cli.load_start(first, 30.0) == FRONT  # a library of one entry: that one
+    out = tmp_path / "best.yaml"
+    assert practice_cli("--heading", "0", "--method", "cma", "--budget", "1", "--popsize", "2",
+                        "--start", str(first), "--out", str(out), "--seed", "1") == 0
+    (entry,) = load_library(out)
+    rehearsal = rehearse.Rehearsal()
+    assert entry.heading_deg == 0.0 and entry.command.startswith(
+        "adroit practice --heading 0 --method cma --budget 1 --seed 1 --popsize 2 --start ")
+    assert rehearsal.score(entry.strategy, 0.0) >= rehearse.rollout_score(rehearsal.play(FRONT, 0.0))
+    assert entry.floor == Floor(float(rehearsal.play(entry.strategy, 0.0)[0].success))
+    assert f"{out}: the entry at 0 deg" in capsys.readouterr().out
+
+    library = tmp_path / "library.yaml"
+    library.write_text(LIBRARY_PATH.read_text())
+    assert practice_cli("--heading", "-45", "--budget", "0", "--start", str(library), "--out", str(library),
+                        "--floor", "0.5", "--note", "kept as it was") == 0
+    before, after = load_library(LIBRARY_PATH), load_library(library)
+    changed = [(a, b) for a, b in zip(before, after) if a != b]
+    assert len(after) == len(before) and [b.heading_deg for _, b in changed] == [-45.0]
+    (_, written), = changed
+    assert written.strategy == dict(STRATEGIES)[-45.0] and written.floor == Floor(0.5)
+    assert written.note == "kept as it was"
+    assert written.command.startswith("adroit practice --heading -45 --budget 0 --start ")
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(first.read_text().replace("rate: 1.0", "rate: .nan"))
+    assert practice_cli("--heading", "0", "--start", str(bad)) == 2
+    assert re.search(r"--start .*bad.yaml: not a strategy library .*floor.rate' must be a finite number",
+                     capsys.readouterr().err)
+    assert practice_cli("--heading", "30", "--start", str(LIBRARY_PATH)) == 2
+    assert "no entry at 30 deg" in capsys.readouterr().err
+    assert practice_cli("--heading", "0", "--out", str(bad)) == 2 and "floor.rate" in capsys.readouterr().err
     with pytest.raises(ValueError, match="method"):
-        practice.practise(0.0, budget=1, method="anneal")
+        search.practice_heading(0.0, budget=1, method="anneal")
 
 
 def test_the_held_score_counts_alignment_only_for_a_tube_held_up():
@@ -396,20 +503,20 @@ def test_the_held_score_counts_alignment_only_for_a_tube_held_up():
     a lifted one scores the same either way."""
     import dataclasses
 
-    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.practice import rehearse
 
     lifted = pickup.PickupOutcome(True, (0.09, 0.1), 0.095, 5.0, 0.0, 0.0, True, True, True)
     dropped = dataclasses.replace(lifted, success=False, end_heights_m=(0.025, 0.026), lifted=False)
     unturned = dataclasses.replace(dropped, align_deg=90.0)
-    assert practice.rollout_score((lifted, 0.1), held=True) == practice.rollout_score((lifted, 0.1))
-    assert practice.rollout_score((dropped, 0.09)) > practice.rollout_score((unturned, 0.09)) + 4
-    assert practice.rollout_score((dropped, 0.09), held=True) == pytest.approx(
-        practice.rollout_score((unturned, 0.09), held=True), abs=0.15)
+    assert rehearse.rollout_score((lifted, 0.1), held=True) == rehearse.rollout_score((lifted, 0.1))
+    assert rehearse.rollout_score((dropped, 0.09)) > rehearse.rollout_score((unturned, 0.09)) + 4
+    assert rehearse.rollout_score((dropped, 0.09), held=True) == pytest.approx(
+        rehearse.rollout_score((unturned, 0.09), held=True), abs=0.15)
 
 
 def test_the_teleop_controller_reproduces_the_demonstration_and_keeps_its_feedback(demo0):
     """K x_t + k_t is the teleop command at every demonstrated state (so at the demonstration it
-    is the paper's initialisation), and it reacts to a state away from it."""
+    is the paper's initialization), and it reacts to a state away from it."""
     from adroit_policy_node.teleop import TeleopMapping
     from adroit_sim_node.model import tendon_jacobian
 
@@ -435,7 +542,7 @@ def test_a_turn_moves_the_wrist_after_the_grasp_and_practice_keeps_it_within_the
     wrist's final target within WRJ1's limits."""
     import dataclasses
 
-    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT, STRATEGIES, ScriptedOperator
     from adroit_msgs_py.layout import JOINT_LIMITS, JOINT_NAMES
 
@@ -452,35 +559,29 @@ def test_a_turn_moves_the_wrist_after_the_grasp_and_practice_keeps_it_within_the
     assert cupped.glove(base.thumb_s / 2)[lf] == pytest.approx(0.3) and cupped.glove(5.0)[lf] == pytest.approx(0.6)
     assert np.array_equal(np.delete(cupped.glove(2.0), lf), np.delete(a.glove(2.0), lf)) and a.glove(5.0)[lf] == 0
     lo, hi = JOINT_LIMITS["WRJ1"]
-    starts = practice.turned_starts([s for _, s in STRATEGIES], 0.69)
+    starts = search.turned_starts([s for _, s in STRATEGIES], 0.69)
     assert all(s.wrist_dev == lo and lo <= s.wrist_dev + s.turn <= hi and s.turn > 0.6 for s in starts)
     rng = np.random.default_rng(0)
-    for s in starts + practice.turned_starts([FRONT], -0.69):
+    for s in starts + search.turned_starts([FRONT], -0.69):
         for _ in range(20):
-            m = practice.mutate(s, rng, 2.0)
+            m = search.mutate(s, rng, 2.0)
             assert lo - 1e-12 <= m.wrist_dev + m.turn <= hi + 1e-12
-            assert m.turn_start_s + m.turn_s <= 5.0 + 1e-12 and m.turn_s >= practice.BOUNDS["turn_s"][0]
+            assert m.turn_start_s + m.turn_s <= 5.0 + 1e-12 and m.turn_s >= search.BOUNDS["turn_s"][0]
 
 
-def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default(tmp_path):
+def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default():
     """`Strategy.regrasp_*`/`close_*`: the fingers go from the first curl to the reopened angles
     and then to the closed ones, the thumb to its second targets, `turn2` adds to WRJ1, and
-    nothing else moves; by default there is none, so every strategy found before it plays as
-    before (their gloves were checked bit for bit against the operator without it); a
-    strategy file without those fields (as written before them) loads with none; practice
-    keeps the second closing after the reopening."""
+    nothing else moves; by default there is none (the regrasp and the closing start at the
+    demonstration's end, the second turn is 0), so a library entry that does not list them has
+    none; practice keeps the second closing after the reopening."""
     import dataclasses
-    import json
 
-    from adroit_learner_node.demo import practice
-    from adroit_learner_node.demo.operator import DEMO_DURATION_S, FRONT, STRATEGIES, ScriptedOperator
+    from adroit_learner_node.demo.practice import search
+    from adroit_learner_node.demo.operator import DEMO_DURATION_S, FRONT, ScriptedOperator
     from adroit_msgs_py.layout import JOINT_NAMES
 
-    for heading, s in STRATEGIES:  # only those found with the regrasp have one (+45's reopening, at
-        # 5.83 s, is cut short by the demonstration's end before any second closing); +45° and −63° have a second turn
-        assert (s.regrasp_start_s == DEMO_DURATION_S) == (heading not in (45.0, 63.0, 81.0))
-        assert (s.close_start_s == DEMO_DURATION_S) == (heading not in (63.0, 81.0))
-        assert (s.turn2 == 0.0) == (heading not in (-63.0, 45.0, 63.0, 81.0))
+    assert FRONT.regrasp_start_s == FRONT.close_start_s == DEMO_DURATION_S and FRONT.turn2 == 0.0
     regrasp = dataclasses.replace(FRONT, regrasp_start_s=3.0, regrasp_s=0.5, open_mcp=0.2, open_pip=0.4,
                                   thumb2_opp=0.3, thumb2_flex=0.6, close_start_s=4.0, close_s=0.5,
                                   close_mcp=1.5, close_pip=1.1, turn2=-0.2, turn2_start_s=4.0, turn2_s=1.0)
@@ -498,28 +599,23 @@ def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default(tmp_pat
         still = [k for k in range(24) if k not in moved
                  and not (JOINT_NAMES[k][:2] in ("FF", "MF", "RF", "LF") and JOINT_NAMES[k][2:] in ("J2", "J1", "J0"))]
         assert np.array_equal(a.glove(t)[still], b.glove(t)[still])
-    old = tmp_path / "old.json"
-    old.write_text(json.dumps({"strategy": {k: v for k, v in dataclasses.asdict(FRONT).items()
-                                            if k in practice.REQUIRED_FIELDS}}))
-    assert practice.load_strategy(old) == FRONT
-    early = practice.repaired({**dataclasses.asdict(regrasp), "close_start_s": 2.0})
+    early = search.repaired({**dataclasses.asdict(regrasp), "close_start_s": 2.0})
     assert early.close_start_s == pytest.approx(3.5)
-    late = practice.repaired({**dataclasses.asdict(regrasp), "regrasp_start_s": 5.9})
+    late = search.repaired({**dataclasses.asdict(regrasp), "regrasp_start_s": 5.9})
     assert late.close_start_s == DEMO_DURATION_S
 
 
 def test_a_finger_gait_curls_the_fingers_one_after_another_and_is_none_by_default():
     """`Strategy.gait_tilt` changes each finger's curl and closing targets by its `GAIT_RANK`
-    (index -1 ... little +1) and `gait_stagger_s` their starts, and nothing else moves; every
-    strategy found before it has none (their gloves were checked bit for bit against the
-    operator without it); those at -63°, +45° and +81° have one."""
+    (index -1 ... little +1) and `gait_stagger_s` their starts, and nothing else moves; by default
+    there is none (all four fingers together)."""
     import dataclasses
 
-    from adroit_learner_node.demo import practice
-    from adroit_learner_node.demo.operator import FRONT, GAIT_RANK, STRATEGIES, ScriptedOperator
+    from adroit_learner_node.demo.practice import search
+    from adroit_learner_node.demo.operator import FRONT, GAIT_RANK, ScriptedOperator
     from adroit_msgs_py.layout import JOINT_NAMES
 
-    assert all((s.gait_tilt == s.gait_stagger_s == 0.0) == (h not in (-63.0, 45.0, 81.0)) for h, s in STRATEGIES)
+    assert FRONT.gait_tilt == FRONT.gait_stagger_s == 0.0
     gait = dataclasses.replace(FRONT, gait_tilt=0.3, gait_stagger_s=0.6, regrasp_start_s=3.0, regrasp_s=0.5,
                                close_start_s=4.0, close_s=0.5, close_mcp=1.0, close_pip=0.8)
     plain = dataclasses.replace(gait, gait_tilt=0.0, gait_stagger_s=0.0)
@@ -543,9 +639,9 @@ def test_a_finger_gait_curls_the_fingers_one_after_another_and_is_none_by_defaul
     assert not np.array_equal(a.glove(1.0), b.glove(1.0))
     rng = np.random.default_rng(0)
     for _ in range(50):
-        m = practice.mutate(gait, rng, 4.0)
+        m = search.mutate(gait, rng, 4.0)
         assert all(lo <= getattr(m, k) <= hi for k in ("gait_tilt", "gait_stagger_s")
-                   for lo, hi in [practice.BOUNDS[k]])
+                   for lo, hi in [search.BOUNDS[k]])
 
 
 def test_a_roll_turns_the_fingers_targets_against_each_other_after_the_grasp_and_is_none_by_default():
@@ -554,7 +650,7 @@ def test_a_roll_turns_the_fingers_targets_against_each_other_after_the_grasp_and
     the roll's end within `ROLL_END_S`."""
     import dataclasses
 
-    from adroit_learner_node.demo import practice
+    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT, GAIT_RANK, ScriptedOperator
     from adroit_msgs_py.layout import JOINT_NAMES
 
@@ -573,230 +669,46 @@ def test_a_roll_turns_the_fingers_targets_against_each_other_after_the_grasp_and
     # index finger curls further, little finger opens, for a negative roll
     assert b.glove(5.0)[JOINT_NAMES.index("FFJ2")] > a.glove(5.0)[JOINT_NAMES.index("FFJ2")]
     assert b.glove(5.0)[JOINT_NAMES.index("LFJ2")] < a.glove(5.0)[JOINT_NAMES.index("LFJ2")]
-    late = practice.repaired({**dataclasses.asdict(rolled), "roll_start_s": 5.5, "roll_s": 1.0})
-    assert late.roll_start_s + late.roll_s == pytest.approx(practice.ROLL_END_S)
+    late = search.repaired({**dataclasses.asdict(rolled), "roll_start_s": 5.5, "roll_s": 1.0})
+    assert late.roll_start_s + late.roll_s == pytest.approx(search.ROLL_END_S)
     rng = np.random.default_rng(1)
     for _ in range(50):
-        m = practice.mutate(rolled, rng, 4.0)
-        assert practice.BOUNDS["roll"][0] <= m.roll <= practice.BOUNDS["roll"][1]
-        assert m.roll_start_s + m.roll_s <= practice.ROLL_END_S + 1e-9
+        m = search.mutate(rolled, rng, 4.0)
+        assert search.BOUNDS["roll"][0] <= m.roll <= search.BOUNDS["roll"][1]
+        assert m.roll_start_s + m.roll_s <= search.ROLL_END_S + 1e-9
 
 
 def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
     """``--out`` is written at every new best: a search called back with each improvement leaves
-    the last one on disk, whole, and ``--start`` reads it back."""
-    import dataclasses
-    import json
-
-    from adroit_learner_node.demo import practice
+    the last one on disk, whole, and the library entry ``--out`` holds is the search's best."""
+    from adroit_learner_node.demo.library import Floor, LibraryEntry, dump_library, load_library
     from adroit_learner_node.demo.operator import FRONT, STRATEGIES
+    from adroit_learner_node.demo.practice import rehearse, search
 
     seen = []
-    target = practice.to_vector(dict(STRATEGIES)[-45.0])
-    best, score = practice.cma_search(lambda s: -float(np.sum((practice.to_vector(s) - target) ** 2)), FRONT,
-                                      generations=20, popsize=8, sigma=1.0, seed=1, report=lambda _: None,
-                                      keep=lambda s, v: seen.append((s, v)))
+    target = search.to_vector(dict(STRATEGIES)[-45.0])
+    best, score = search.cma_search(lambda s: -float(np.sum((search.to_vector(s) - target) ** 2)), FRONT,
+                                    generations=20, popsize=8, sigma=1.0, seed=1, report=lambda _: None,
+                                    keep=lambda s, v: seen.append((s, v)))
     assert len(seen) >= 2 and seen[-1] == (best, score)
     assert all(b > a for (_, a), (_, b) in zip(seen, seen[1:]))
-    start, out = tmp_path / "start.json", tmp_path / "best.json"
-    start.write_text(json.dumps({"strategy": dataclasses.asdict(FRONT)}))
-    assert practice.main(["--heading", "0", "--budget", "2", "--start", str(start),
-                          "--out", str(out), "--seed", "4"]) == 0
-    record = json.loads(out.read_text())
-    assert not (tmp_path / "best.json.tmp").exists()
-    assert record["score"] == pytest.approx(practice.Rehearsal().score(practice.load_strategy(out), 0.0))
+    start, out = tmp_path / "start.yaml", tmp_path / "best.yaml"
+    start.write_text(dump_library([LibraryEntry(0.0, FRONT, None, Floor())]))
+    assert practice_cli("--heading", "0", "--budget", "2", "--start", str(start), "--out", str(out),
+                        "--seed", "4") == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["best.yaml", "start.yaml"]  # no temporary file left
+    (entry,) = load_library(out)
+    rehearsal = rehearse.Rehearsal()
+    assert rehearsal.score(entry.strategy, 0.0) >= rehearsal.score(FRONT, 0.0)
 
 
-def _kept_strategy(name):
-    """A strategy that a later practice round replaced, as kept in docs/strategies/NAME.json."""
-    from adroit_learner_node.demo import practice
-
-    return practice.load_strategy(Path(__file__).resolve().parents[2] / "docs" / "strategies" / f"{name}.json")
-
-
-def _teleop_successes(rehearsal, strategy, headings, seeds=(1, 2)):
-    """Rollouts of `strategy` under the teleop, at each heading from each initial-state noise seed
-    (1 %), that lift the tube square to x; a rollout whose physics diverged counts as a failure."""
-    results = [rehearsal.play(strategy, h, seed, 0.01) for h in headings for seed in seeds]
-    return sum(r is not None and r[0].success for r in results)
-
-
-@pytest.mark.parametrize("heading, least", [(-45.0, 9), (-27.0, 9), (27.0, 9), (45.0, 7), (63.0, 5), (81.0, 6)])
-def test_the_strategies_searched_over_their_cell_succeed_across_it(heading, least):
-    """The fifth, seventh, eighth, ninth and twelfth practice rounds' claims (docs/pickup.md): played
-    under the teleop at five headings over the ±9° cell, from two initial-state noise seeds (1 %),
-    the strategy lifts the tube square to x in at least 9 (at +45°: 7; the regrasp at +63°: 5; the
-    eighteenth round's at +81°: 6, it succeeds in 7: at 73°, 77° and 81° and once at 85°) of these
-    10 rollouts, the ones it was searched on (the twelfth round searched +45° on these and five
-    more, from noise seed 3; the seventeenth +81° at 81°, 85° and 89° from noise seed 1, the
-    eighteenth at 85°, 87° and 89°). Contact makes a rollout's
-    outcome depend on the last digits of the arithmetic, which differ between machines: the
-    seventh round's +63° strategy succeeded in 6 on the machine the rounds ran on and in 5 on
-    another, where its refinement (fourteenth round) also succeeds in 5 (+45°: in 8 on both, at
-    37°–49°); the thresholds leave that margin."""
-    from adroit_learner_node.demo import practice
-    from adroit_learner_node.demo.operator import STRATEGIES
-
-    successes = _teleop_successes(practice.Rehearsal(), dict(STRATEGIES)[heading],
-                                  [heading + offset for offset in (-8.0, -4.0, 0.0, 4.0, 8.0)])
-    assert successes >= least, (heading, successes)
-
-
-def test_the_81_deg_strategy_grasps_from_81_to_85_deg_where_the_ninth_rounds_never_did():
-    """The seventeenth round's +81° strategy (docs/strategies/plus81_round17.json, which the
-    eighteenth round's in `PRACTISED` refines, tested below) against the ninth round's it replaced
-    (docs/strategies/plus81_round9.json; docs/pickup.md): under the teleop at 81°, 82°, ..., 85°
-    from initial-state noise seeds 1 and 2 it succeeds in 8 of the 10 rollouts on the machine it
-    was found on (the eighteenth round's in 9), the ninth round's in none; the thresholds leave a
-    margin for machines whose arithmetic differs."""
-    from adroit_learner_node.demo import practice
-
-    new, before = _kept_strategy("plus81_round17"), _kept_strategy("plus81_round9")
-    assert new != before and new.roll < 0.0 == before.roll
-    rehearsal, upper = practice.Rehearsal(), [81.0, 82.0, 83.0, 84.0, 85.0]
-    later, earlier = _teleop_successes(rehearsal, new, upper), _teleop_successes(rehearsal, before, upper)
-    assert later >= 6 and earlier <= 1, (later, earlier)
-
-
-def test_the_81_deg_strategy_succeeds_on_more_of_its_cells_trials_than_the_seventeenth_rounds(tmp_path):
-    """`PRACTISED`'s +81° strategy is the seventeenth round's (docs/strategies/plus81_round17.json)
-    searched on at 85°, 87° and 89° (docs/pickup.md, eighteenth round): its fingers close harder
-    (`close_mcp` 1.2) and later, and its wrist turns back further and more slowly before the grasp.
-    Over the 100 trials of its cell with study seed 0 it succeeds in 75, the seventeenth round's in
-    62; they differ in 15 (14 where only the new one succeeds, 1 where only the old one does).
-    Measured on 7 of those 14 and that 1, as the study measures its cell (`measure_cell` with
-    `only`), the new one succeeds in 7 and the old one in 1 on the machine it was found on; the
-    thresholds leave a rollout's margin each way."""
-    from adroit_learner_node.demo.operator import STRATEGIES
-
-    new, before = dict(STRATEGIES)[81.0], _kept_strategy("plus81_round17")
-    assert new != before and new.close_mcp > before.close_mcp and new.turn > before.turn > 0.0
-    chosen = [15, 28, 41, 63, 79, 85, 95, 70]
-    later, earlier = (_cell_successes(tmp_path / name, strategy, 81.0, chosen)
-                      for name, strategy in (("new", new), ("before", before)))
-    assert later >= 5 and later >= earlier + 3, (later, earlier)
-
-
-def test_the_refined_63_deg_strategy_succeeds_on_more_of_its_cells_trials_than_the_seventh_rounds(tmp_path):
-    """The fourteenth round's +63° strategy (docs/strategies/plus63_round14.json, which `PRACTISED`'s
-    adds a roll to, tested below) is the seventh round's (docs/strategies/plus63_round7.json) refined by
-    ``practice --method cell`` (docs/pickup.md, fourteenth round): its second wrist turn pushes further
-    into WRJ1's limit. Over the 100 trials of its cell with study seed 0 it succeeds in 58, the
-    seventh round's in 49, on the machine of the nineteenth round (56 and 43 on the one it was found
-    on, where 10 rollouts under the teleop at 63°-71° told them apart by 8 to 4 and on the later
-    machine only by 7 to 5); they differ in 29 trials, 19 won and 10 lost. Measured on 8 of those
-    won and 4 of those lost, as the study measures its cell (`measure_cell` with `only`), the
-    refined one succeeds in 8 and the seventh round's in 4; the thresholds leave a rollout's margin
-    each way."""
-    refined = _kept_strategy("plus63_round14")
-    before = _kept_strategy("plus63_round7")
-    assert refined != before and refined.turn2 < before.turn2 and refined.roll == before.roll == 0.0
-    chosen = [7, 17, 21, 24, 27, 29, 30, 32, 19, 34, 35, 46]
-    later, earlier = (_cell_successes(tmp_path / name, strategy, 63.0, chosen)
-                      for name, strategy in (("refined", refined), ("before", before)))
-    assert later >= 7 and later >= earlier + 2, (later, earlier)
-
-
-def test_the_minus_63_deg_strategy_succeeds_on_more_of_its_cells_trials_than_the_fifth_rounds(tmp_path):
-    """`PRACTISED`'s −63° strategy is the nineteenth round's (docs/strategies/minus63_round19.json;
-    docs/pickup.md): the fifth round's (docs/strategies/minus63_round5.json) searched on over its
-    cell with initial-state noise. It curls the fingers less at the PIP, tilts their curl
-    (`gait_tilt`), turns the wrist later and a little further (`turn2`) and rolls the held tube
-    (`roll` +0.44). Over the 100 trials of its cell with study seed 0 it succeeds in 94, the fifth
-    round's in 88; in 6 only it succeeds and in none only the fifth round's. Measured on those 6, as
-    the study measures its cell (`measure_cell` with `only`), it succeeds in all 6 and the fifth
-    round's in none on the machine it was found on; the thresholds leave a rollout's margin each way."""
-    from adroit_learner_node.demo.operator import STRATEGIES
-
-    practised, before = dict(STRATEGIES)[-63.0], _kept_strategy("minus63_round5")
-    assert practised == _kept_strategy("minus63_round19")
-    assert practised != before and before.roll == before.gait_tilt == 0.0 and practised.roll > 0.0
-    chosen = [5, 25, 30, 56, 76, 97]
-    later, earlier = (_cell_successes(tmp_path / name, strategy, -63.0, chosen)
-                      for name, strategy in (("practised", practised), ("before", before)))
-    assert later >= 5 and later >= earlier + 4, (later, earlier)
-
-
-def _cell_successes(out, strategy, heading, trials):
-    """Successes of `strategy`'s teleop law on the chosen `trials` of the default study's cell at
-    `heading`, study seed 0, measured as the study measures its cell (`measure_cell` with `only`)."""
+def test_a_cell_measure_refuses_trial_indices_outside_the_cell(tmp_path):
+    from adroit_learner_node.demo.operator import FRONT
     from adroit_learner_node.generalize import study as st
 
-    settings = st.StudySettings(out=out, seed=0, trials=100, workers=1)
-    condition = [round(a) for a in st.Study(settings).angles].index(round(heading))
-    cell = st.measure_cell(settings, condition, strategy, only=trials)
-    assert cell.heading_deg == heading and len(cell.rows["fig12c_start"]) == len(trials)
-    return sum(bool(r["success"]) for r in cell.rows["fig12c_start"])
-
-
-def test_the_63_deg_strategy_with_its_roll_succeeds_on_more_of_its_cells_trials_than_without(tmp_path):
-    """`PRACTISED`'s +63° strategy is the fourteenth round's (docs/strategies/plus63_round14.json) with
-    a roll after the lift (`Strategy.roll`, docs/pickup.md, sixteenth round), which turns the tube,
-    left 18°–23° off x by the wrist at its limit, further toward x. Over the 100 trials of its cell with study seed 0 it succeeds in
-    86, the fourteenth round's in 56, and in none of the 100 does only the old one succeed. Measured on
-    7 of the 30 where only the new one succeeds, as the study measures its cell (`measure_cell` with
-    `only`), the new one succeeds in all 7 and the old one in none on the machine it was found on;
-    the thresholds leave a margin each way."""
-    import dataclasses
-
-    from adroit_learner_node.demo.operator import STRATEGIES
-
-    rolled = dict(STRATEGIES)[63.0]
-    before = _kept_strategy("plus63_round14")
-    assert dataclasses.replace(rolled, roll=0.0, roll_start_s=before.roll_start_s, roll_s=before.roll_s) == before
-    assert rolled.roll < 0.0
-    chosen = [12, 32, 46, 58, 63, 80, 97]
-    later, earlier = (_cell_successes(tmp_path / name, strategy, 63.0, chosen)
-                      for name, strategy in (("rolled", rolled), ("before", before)))
-    assert later >= 5 and later >= earlier + 4, (later, earlier)
-
-
-def test_the_refined_45_deg_strategy_succeeds_on_more_of_its_cells_trials_than_the_twelfth_rounds(tmp_path):
-    """`PRACTISED`'s +45° strategy is the twelfth round's (docs/strategies/plus45_round12.json) with a
-    shorter, slower first wrist turn, found by ``practice --method cell`` on study seed 3 (docs/pickup.md,
-    fifteenth round). Over the 100 trials of its cell with study seed 0 the two differ in 7: trials
-    53, 54, 64, 70, 71 and 72, where only the refined one succeeds, and 91, where only the twelfth
-    round's does (68 against 63 %). Measured on those 7 as the study measures its cell (`measure_cell`
-    with `only`), it succeeds in 6 and the old one in 1 on the machine it was found on; the
-    thresholds leave a rollout's margin each way."""
-    import dataclasses
-
-    from adroit_learner_node.demo.operator import STRATEGIES
-    from adroit_learner_node.generalize import study as st
-
-    refined = dict(STRATEGIES)[45.0]
-    before = _kept_strategy("plus45_round12")
-    changed = {f.name for f in dataclasses.fields(refined) if getattr(refined, f.name) != getattr(before, f.name)}
-    assert changed == {"turn", "turn_s"} and before.turn < refined.turn < 0.0 and refined.turn_s > before.turn_s
-    differing, c07 = [53, 54, 64, 70, 71, 72, 91], 7
-    later, earlier = (_cell_successes(tmp_path / name, strategy, 45.0, differing)
-                      for name, strategy in (("refined", refined), ("before", before)))
-    assert later >= 5 and later >= earlier + 3, (later, earlier)
     with pytest.raises(ValueError, match="only: trial indices must be in 0..99"):
-        st.measure_cell(st.StudySettings(out=tmp_path / "bad", seed=0, trials=100, workers=1), c07, refined,
+        st.measure_cell(st.StudySettings(out=tmp_path / "bad", seed=0, trials=100, workers=1), 7, FRONT,
                         only=[3, 100])
-
-
-@pytest.mark.parametrize("better, worse, heading", [("plus45_round11", "plus45_round8", 49.0),
-                                                    ("plus45_round12", "plus45_round11", 37.0)])
-def test_each_later_45_deg_strategy_grasps_where_the_one_before_it_fails(better, worse, heading):
-    """The +45° strategies (docs/pickup.md): `PRACTISED`'s is the twelfth round's refined (fifteenth
-    round, docs/strategies/plus45_round12.json the twelfth's, tested above), which replaced the
-    eleventh round's (docs/strategies/plus45_round11.json), which had replaced the eighth round's
-    (docs/strategies/plus45_round8.json). Under the teleop, from initial-state
-    noise seeds 1 and 2, each pair succeeds at 45°, and the later one also at `heading`, where the
-    one before it fails (the eleventh round's grasps higher in the cell, 49°; the twelfth round's
-    lower as well, 37°)."""
-    from adroit_learner_node.demo import practice
-
-    later, before, rehearsal = _kept_strategy(better), _kept_strategy(worse), practice.Rehearsal()
-    assert later != before
-
-    def successes(s, at):
-        return _teleop_successes(rehearsal, s, [at])
-
-    assert successes(later, 45.0) == successes(before, 45.0) == 2
-    assert successes(later, heading) == 2 and successes(before, heading) == 0
 
 
 @pytest.mark.parametrize("angle", ["400", "-181", "nan"])
@@ -804,6 +716,6 @@ def test_a_scripted_recording_at_an_impossible_heading_is_refused_before_any_nod
     from adroit_learner_node.cli import main
 
     out = tmp_path / "demo.mcap"
-    assert main(["demo", "record", "--operator", "scripted", "--angle", angle, "--out", str(out)]) == 2
-    assert f"--angle: expected a tube heading in [-180, 180] deg, got {float(angle)}" in capsys.readouterr().err
+    assert main(["demo", "record", "--operator", "scripted", "--heading", angle, "--out", str(out)]) == 2
+    assert f"--heading: expected a tube heading in [-180, 180] deg, got {float(angle)}" in capsys.readouterr().err
     assert not out.exists() and not (tmp_path / "demo_logs").exists()

@@ -5,8 +5,9 @@ import numpy as np
 from adroit_learner_node.algorithm.config import LearnerConfig
 from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.sample_source import EpisodeRequest
-from adroit_learner_node.tasks import (ROTATION_ANGLE_RAD, ROTATION_VARIANTS, hand_pose, make_task,
-                                       rotation_start_pose, task_config)
+from adroit_learner_node.tasks import make_task, task_config
+from adroit_learner_node.tasks.rotation import ROTATION_ANGLE_RAD, VARIANTS as ROTATION_VARIANTS, rotation_start_pose
+from adroit_sim_node.scenes import hand_pose
 from adroit_learner_node.algorithm.iteration import TrajectoryLearner
 
 
@@ -18,14 +19,13 @@ def test_rotation_loads_its_shipped_configuration_and_other_tasks_the_defaults()
 
 
 def test_one_way_rotations_start_with_the_wrist_deviated_against_the_turn_and_hold_that_pose():
-    from adroit_msgs_py import names
     from adroit_sim_node.scenes import HAND_POSES
 
     wrj1 = {v: HAND_POSES[rotation_start_pose(v)]["WRJ1"] for v in ROTATION_VARIANTS}
     assert wrj1["cw"] == wrj1["cw-ccw"] < wrj1["cw-no-wrist"] < wrj1["ccw"]  # ulnar for clockwise first
     for variant in ("cw", "ccw", "cw-ccw"):
         task = make_task("rotation", variant)
-        assert task.sim_params[names.PARAM_INITIAL_POSE] == rotation_start_pose(variant)
+        assert task.sim.hand_pose == rotation_start_pose(variant)
         q_star = hand_pose(**HAND_POSES[rotation_start_pose(variant)])
         x = np.zeros((task.horizon + 1, task.layout.dim))
         x[:, task.layout.slice("q")] = q_star
@@ -58,7 +58,7 @@ def test_the_mean_zero_first_controller_keeps_the_tube_in_the_hand():
     task = make_task("rotation", "cw", horizon=40)
     assert abs(ROTATION_ANGLE_RAD) >= np.radians(45)
     learner = TrajectoryLearner(task_config("rotation"), task.cost, task.horizon, task.layout.dim, 40)
-    source = InProcessSampleSource(task.sim_params, task.layout)
+    source = InProcessSampleSource(task.sim, task.layout)
     sample = source.run(learner.policy(), EpisodeRequest(noise_seed=0, noise_scale=0.0))
     source.close()
     figures = task.figures(sample.states[None])

@@ -16,9 +16,11 @@ from std_srvs.srv import Trigger
 from adroit_msgs_py import names, qos, sensors
 from adroit_msgs_py.geometry import rotvec_to_quat
 from adroit_msgs_py.layout import N_CYLINDERS, N_JOINTS, N_TOUCH
+from adroit_msgs_py.stamps import NS_PER_S
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
 from rosgraph import allocate_module_domain_id, wait_for
 
-PERIOD_NS = 50_000_000
+PERIOD_NS = round(CONTROL_PERIOD_S * NS_PER_S)
 
 
 def module_domain_id() -> int:

@@ -6,10 +6,11 @@ import numpy as np
 
 from adroit_msgs_py.layout import ACTION_DIM, N_TOUCH, StateLayout
 from adroit_msgs_py.payloads import LinearGaussianPolicy
-from adroit_msgs_py.policy_payloads import NearestNeighbourPolicySet, NeuralNetworkPolicy
+from adroit_msgs_py.policy_payloads import NearestNeighborPolicySet, NeuralNetworkPolicy
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
 from adroit_policy_node.episode import Frame, observation_names
 
-DT = 0.05
+DT = CONTROL_PERIOD_S
 
 
 def random_lg(rng: np.random.Generator, T: int, dx: int, du: int = ACTION_DIM, gain: float = 1e-3,
@@ -32,11 +33,11 @@ def random_nn(rng: np.random.Generator, n_in: int, du: int = ACTION_DIM, hidden=
                                input_std=rng.uniform(0.5, 2.0, n_in), selector=selector, version=version)
 
 
-def random_set(rng: np.random.Generator, n: int, T: int, dx: int, version: int = 3) -> NearestNeighbourPolicySet:
+def random_set(rng: np.random.Generator, n: int, T: int, dx: int, version: int = 3) -> NearestNeighborPolicySet:
     policies = tuple(random_lg(rng, T, dx) for _ in range(n))
     yaws = np.linspace(-np.pi / 2, np.pi / 2, n)
     keys = np.stack([np.zeros(n), np.zeros(n), yaws], axis=1)
-    return NearestNeighbourPolicySet(policies=policies, keys=keys, version=version)
+    return NearestNeighborPolicySet(policies=policies, keys=keys, version=version)
 
 
 def random_frame(rng: np.random.Generator, layout: StateLayout, stamp_ns: int = 0) -> Frame:

@@ -1,4 +1,4 @@
-"""ROS-free controller core: noise, policy execution, nearest-neighbour choice, episodes."""
+"""ROS-free controller core: noise, policy execution, nearest-neighbor choice, episodes."""
 
 from __future__ import annotations
 
@@ -8,16 +8,17 @@ import torch
 from scipy.ndimage import gaussian_filter1d
 
 from adroit_msgs_py.layout import HAND, HAND_OBJECT
-from adroit_msgs_py.policy_payloads import NearestNeighbourPolicySet
-from adroit_policy_node.controller import PolicyRefused, build_controller, check_horizon
+from adroit_msgs_py.policy_payloads import NearestNeighborPolicySet
+from adroit_policy_node.controller import PolicyRefused, check_horizon
 from adroit_policy_node.episode import EpisodeConfig, EpisodeRunner, PolicyFault
+from adroit_policy_node.factory import build_controller
 from adroit_policy_node.nearest import key_of
 from adroit_policy_node.nn_policy import MLPConfig, build_mlp, feature_dim, features, policy_from_module
 from adroit_policy_node.noise import smoothed_noise
 from policy_factories import random_frame, random_lg, random_nn, random_set
 
 
-def test_noise_is_the_documented_smoothed_renormalised_sequence():
+def test_noise_is_the_documented_smoothed_renormalized_sequence():
     eps = smoothed_noise(7, 50, 40, 2.0)
     raw = np.random.default_rng(7).standard_normal((50, 40))
     smooth = gaussian_filter1d(raw, 2.0, axis=0, mode="reflect")
@@ -119,7 +120,7 @@ def test_controller_refuses_mismatched_policies():
         check_horizon(build_controller(random_lg(rng, 2, 88), HAND), 5)
 
 
-def test_nearest_neighbour_picks_the_policy_of_the_nearest_initial_orientation():
+def test_nearest_neighbor_picks_the_policy_of_the_nearest_initial_orientation():
     rng = np.random.default_rng(7)
     policy_set = random_set(rng, 5, 4, HAND_OBJECT.dim)  # keys: yaw -90, -45, 0, 45, 90 deg
     controller = build_controller(policy_set, HAND_OBJECT)
@@ -133,11 +134,11 @@ def test_nearest_neighbour_picks_the_policy_of_the_nearest_initial_orientation()
             sample.actions, np.einsum("tij,tj->ti", chosen.K, sample.states[:-1]) + chosen.k, atol=1e-12)
 
 
-def test_nearest_neighbour_key_is_configurable():
+def test_nearest_neighbor_key_is_configurable():
     rng = np.random.default_rng(8)
     base = random_set(rng, 3, 2, HAND_OBJECT.dim)
     keys = np.array([[0.0, 0.0, 0.1], [0.1, 0.0, 0.1], [0.2, 0.0, 0.1]])
-    policy_set = NearestNeighbourPolicySet(base.policies, keys, key_segments=("obj_pos",))
+    policy_set = NearestNeighborPolicySet(base.policies, keys, key_segments=("obj_pos",))
     controller = build_controller(policy_set, HAND_OBJECT)
     x0 = np.zeros(HAND_OBJECT.dim)
     x0[HAND_OBJECT.slice("obj_pos")] = (0.16, 0.0, 0.1)

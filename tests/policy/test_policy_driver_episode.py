@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from adroit_msgs_py.layout import HAND, HAND_OBJECT
-from adroit_policy_node.controller import build_controller
 from adroit_policy_node.episode import EpisodeConfig, run_driver_episode
+from adroit_policy_node.factory import build_controller
 from adroit_policy_node.noise import smoothed_noise
 from policy_factories import random_lg
 

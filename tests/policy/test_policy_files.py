@@ -11,7 +11,7 @@ import torch
 from adroit_msgs_py import bundle
 from adroit_msgs_py.payloads import LinearGaussianPolicy, Sample
 from adroit_msgs_py.policy_payloads import (
-    NearestNeighbourPolicySet,
+    NearestNeighborPolicySet,
     NeuralNetworkPolicy,
     decode_policy,
 )
@@ -90,9 +90,9 @@ def test_payloads_refuse_inconsistent_content():
         NeuralNetworkPolicy(nn.weights, nn.biases, nn.input_mean, nn.input_std, selector="eyes")
     a, b = random_lg(rng, 3, 88), random_lg(rng, 4, 88)
     with pytest.raises(ValueError, match=r"policies\[1\]: expected K \(3, 40, 88\)"):
-        NearestNeighbourPolicySet((a, b), np.zeros((2, 3)))
+        NearestNeighborPolicySet((a, b), np.zeros((2, 3)))
     with pytest.raises(ValueError, match=r"keys: expected \(2, key_dim > 0\)"):
-        NearestNeighbourPolicySet((a, a), np.zeros((3, 3)))
+        NearestNeighborPolicySet((a, a), np.zeros((3, 3)))
     msg = nn.to_msg()
     msg.layout.dim = [d for d in msg.layout.dim if not d.label.startswith("meta:activation")]
     with pytest.raises(ValueError, match="activation"):
@@ -170,7 +170,37 @@ def test_a_file_is_a_zip_archive_readable_without_this_package(tmp_path):
     path = save_policy(tmp_path / "p.npz", make("set"))
     assert zipfile.is_zipfile(path)
     with np.load(path, allow_pickle=False) as data:
-        assert str(data["__schema__"]) == "NearestNeighbourPolicySet/1"
+        assert str(data["__schema__"]) == "NearestNeighborPolicySet/1"
         assert data["K"].shape == (3, 4, 40, 100)
-    arrays, meta = bundle.decode(make("set").to_msg(), "NearestNeighbourPolicySet/1")
+    arrays, meta = bundle.decode(make("set").to_msg(), "NearestNeighborPolicySet/1")
     assert meta["key_segments"] == "obj_rot"
+
+
+LEGACY_SET_SCHEMA = "NearestNeighbourPolicySet/1"
+"""The schema label policy-set files and messages carried before the American spelling."""
+
+
+def test_a_policy_set_message_with_the_earlier_schema_spelling_still_decodes():
+    policy = make("set")
+    msg = policy.to_msg()
+    assert msg.layout.dim[0].label == "schema=NearestNeighborPolicySet/1"
+    msg.layout.dim[0].label = "schema=" + LEGACY_SET_SCHEMA
+    assert_same(decode_policy(msg), policy)
+    assert_same(NearestNeighborPolicySet.from_msg(msg), policy)
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".pt"])
+def test_a_policy_set_file_with_the_earlier_schema_spelling_still_loads(suffix, tmp_path):
+    policy = make("set")
+    path = save_policy(tmp_path / f"new{suffix}", policy)
+    old = tmp_path / f"old{suffix}"
+    if suffix == ".npz":
+        _rewrite_npz(path, old, __schema__=np.array(LEGACY_SET_SCHEMA))
+    else:
+        content = torch.load(path, weights_only=True)
+        torch.save({**content, "schema": LEGACY_SET_SCHEMA}, old)
+    assert_same(load_policy(old), policy)
+    save_policy(path, load_policy(old))  # re-saved with today's spelling
+    if suffix == ".npz":
+        with np.load(path, allow_pickle=False) as data:
+            assert str(data["__schema__"]) == "NearestNeighborPolicySet/1"

@@ -110,7 +110,7 @@ def test_noise_on_sample_carries_the_documented_sequence_of_its_seed(graph):
     assert sample.meta["noise_seed"] == "1234" and sample.meta["clipped"] == "0"
 
 
-def test_nearest_neighbour_and_nn_policies_run_through_the_node(graph):
+def test_nearest_neighbor_and_nn_policies_run_through_the_node(graph):
     ros, sim, _, samples, _, _ = graph
     policy_set = random_set(np.random.default_rng(12), 5, T, HAND_OBJECT.dim, version=3)
     send_policy(graph, policy_set)

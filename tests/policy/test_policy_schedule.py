@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
 from adroit_policy_node.schedule import FrameSyncedSchedule
 
-T = 0.05
+T = CONTROL_PERIOD_S
 
 
 def simulate(frame_times, until_s: float, checks_per_period: int = 4):

@@ -22,11 +22,12 @@ from std_msgs.msg import Float64MultiArray
 
 from adroit_msgs_py import names, qos, sensors
 from adroit_msgs_py.layout import N_JOINTS
-from adroit_policy_node.teleop import TeleopMapping
-from adroit_policy_node.teleop_node import GloveForFrame
+from adroit_msgs_py.stamps import NS_PER_S
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
+from adroit_policy_node.teleop import GloveForFrame, TeleopMapping
 from rosgraph import wait_for
 
-PERIOD_NS = 50_000_000
+PERIOD_NS = round(CONTROL_PERIOD_S * NS_PER_S)
 
 
 def stamp(k: int) -> int:

@@ -170,7 +170,7 @@ def test_initial_noise_stays_within_limits(driver_name):
 
 def test_object_yaw_is_seen_through_the_markers(driver_name):
     driver = make(driver_name, scenes.PICKUP)
-    driver.reset(scenes.InitialState(object_yaw_rad=0.5))
+    driver.reset(scenes.InitialState(heading_rad=0.5))
     r = driver.read()
     axis = r.markers[0] - r.markers[1]
     assert math.atan2(axis[1], axis[0]) == pytest.approx(0.5, abs=1e-3)

@@ -7,6 +7,7 @@ import pytest
 
 from adroit_msgs_py import names
 from adroit_msgs_py.layout import COUPLED_JOINTS, CYLINDER_PAIRS, CYLINDER_NAMES, JOINT_LIMITS, JOINT_NAMES
+from adroit_msgs_py.timing import PHYSICS_STEP_S, STEPS_PER_PERIOD
 from adroit_sim_node import model, scenes
 from adroit_sim_node.driver import DriverConfig
 from adroit_sim_node.mocap import NoiseConfig
@@ -25,7 +26,7 @@ def test_scene_steps_2s_under_random_valves_without_warning(scene, gravity):
     rng = np.random.default_rng(1)
     for _ in range(40):  # 40 control periods of 50 ms
         driver.write(rng.uniform(-1, 1, 40))
-        driver.step(model.PHYSICS_STEPS_PER_CONTROL)  # raises SimulationUnstable on any warning
+        driver.step(STEPS_PER_PERIOD)  # raises SimulationUnstable on any warning
     assert [w.number for w in driver.data.warning] == [0] * len(driver.data.warning)
     reading = driver.read()
     assert np.isfinite(reading.q).all() and reading.has_object == (scene != scenes.POSITIONING)
@@ -34,8 +35,8 @@ def test_scene_steps_2s_under_random_valves_without_warning(scene, gravity):
 def test_model_has_the_contract_structure():
     hand = model.compile_hand(scenes.scene_config(scenes.ROTATION), PneumaticsConfig())
     m = hand.model
-    assert m.opt.timestep == model.PHYSICS_TIMESTEP_S == 0.002
-    assert model.PHYSICS_STEPS_PER_CONTROL == 25
+    assert m.opt.timestep == PHYSICS_STEP_S == 0.002
+    assert STEPS_PER_PERIOD == 25
     assert m.nu == 40 and m.ntendon == 44 and m.nsensor == 21
     for j in JOINT_NAMES:
         assert tuple(np.round(m.joint(j).range, 3)) == JOINT_LIMITS[j]

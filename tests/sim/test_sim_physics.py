@@ -1,4 +1,4 @@
-"""MuJoCo-only behaviour: gravity orientation, instability detection, pre-tension."""
+"""MuJoCo-only behavior: gravity orientation, instability detection, pre-tension."""
 
 import warnings
 
@@ -76,7 +76,7 @@ def test_a_finite_state_whose_sum_overflows_is_not_taken_for_divergence():
 
 def test_marker_estimate_matches_the_true_pose_and_twist():
     driver = make(scenes.PICKUP)
-    driver.reset(scenes.InitialState(object_yaw_rad=0.3))
+    driver.reset(scenes.InitialState(heading_rad=0.3))
     driver.data.qvel[driver.hand.tube_dof_adr:driver.hand.tube_dof_adr + 6] = [0.1, 0, 0, 0, 0, 0.5]
     mujoco.mj_forward(driver.hand.model, driver.data)
     r = driver.read()

@@ -1,5 +1,7 @@
 """Rendering: recorded states and live episodes to GIF/MP4, offscreen (MUJOCO_GL=egl)."""
 
+import argparse
+
 import imageio.v2 as imageio
 import numpy as np
 import pytest
@@ -20,8 +22,11 @@ def test_recorded_states_render_to_a_gif(tmp_path):
         driver.step(25)
     path = tmp_path / "rot.npz"
     np.savez(path, states=np.array(states))
-    assert render.main(["--states", str(path), "--scene", "rotation", "--out", str(tmp_path / "a.gif"),
-                        "--size", "64", "48"]) == 0
+    parser = argparse.ArgumentParser(prog="adroit render")
+    render.add_arguments(parser)
+    args = parser.parse_args(["--states", str(path), "--scene", "rotation", "--out", str(tmp_path / "a.gif"),
+                              "--size", "64", "48"])
+    assert render.run(args) == 0
     assert len(imageio.mimread(tmp_path / "a.gif")) == 3
 
 

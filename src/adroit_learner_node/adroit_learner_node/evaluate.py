@@ -1,14 +1,14 @@
 """`adroit evaluate POLICY_OR_DEMO --scene pickup ...`: success of a controller over tube headings.
 
-    adroit evaluate POLICY_OR_DEMO --scene pickup (--angles A0:A1:STEP | --random N [--range A0:A1])
+    adroit evaluate POLICY_OR_DEMO --scene pickup (--headings A0:A1:STEP | A,B,C | --random N [--range A0:A1])
                     [--trials M] --out DIR [--seed S] [--demo FILE] [--init-noise F] [--workers W]
 
 POLICY_OR_DEMO is a policy file (``.npz``/``.pt``, e.g. a run's ``policy.npz``)
 or a demonstration recording (``.mcap``), replayed open-loop. Each heading
-(degrees; from ``--angles`` or ``--random N`` uniform in ``--range``) gets M
+(degrees; from ``--headings`` or ``--random N`` uniform in ``--range``) gets M
 trials whose initial state carries small noise (``--init-noise``, a fraction
 of each variable's range, as the sim's ``initial_state.noise_fraction``), each
-with its own seed: what the paper randomises. Trials run in parallel, one
+with its own seed: what the paper randomizes. Trials run in parallel, one
 process per core, each with its own in-process MuJoCo driver; the results
 depend only on the arguments and the seed. The controller runs its mean
 (no exploration noise).
@@ -32,10 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
+from adroit_learner_node import seeds
+from adroit_learner_node.outputs import atomic_write_json, atomic_write_text
 from adroit_learner_node.parallel import process_pool
-
-SEED_STRIDE = 100_003
-"""Trial seeds of evaluation seed S: S * SEED_STRIDE + trial index (distinct, < 2**31 for S < 20000)."""
 
 
 @dataclass(frozen=True)
@@ -47,14 +46,23 @@ class Trial:
     seed: int
 
 
-def parse_angles(text: str) -> list[float]:
-    """``A0:A1:STEP`` (deg, A1 included when on the grid) -> the headings."""
+def parse_headings(text: str) -> list[float]:
+    """``A0:A1:STEP`` (deg, A1 included when on the grid) or ``A,B,C`` (deg) -> the headings.
+    Values may be negative (``-15:15:5``, ``-10,0,10``)."""
+    if ":" not in text:
+        try:
+            values = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise ValueError(f"--headings: expected A0:A1:STEP or A,B,C in degrees, got {text!r}") from None
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"--headings: expected finite headings, got {text!r}")
+        return values
     try:
         a0, a1, step = (float(v) for v in text.split(":"))
     except ValueError:
-        raise ValueError(f"--angles: expected A0:A1:STEP in degrees, got {text!r}") from None
-    if step <= 0 or a1 < a0:
-        raise ValueError(f"--angles: expected A0 <= A1 and STEP > 0, got {text!r}")
+        raise ValueError(f"--headings: expected A0:A1:STEP or A,B,C in degrees, got {text!r}") from None
+    if not (math.isfinite(a0) and math.isfinite(a1) and step > 0 and a1 >= a0):
+        raise ValueError(f"--headings: expected A0 <= A1 and STEP > 0, got {text!r}")
     n = int(math.floor((a1 - a0) / step + 1e-9)) + 1
     return [round(a0 + i * step, 9) for i in range(n)]
 
@@ -75,15 +83,14 @@ def make_trials(angles: list[float], trials_per_angle: int, seed: int) -> list[T
     if trials_per_angle < 1:
         raise ValueError(f"--trials: expected >= 1, got {trials_per_angle}")
     headings = [a for a in angles for _ in range(trials_per_angle)]
-    return [Trial(i, a, seed * SEED_STRIDE + i) for i, a in enumerate(headings)]
+    return [Trial(i, a, seeds.evaluation_trial(seed, i)) for i, a in enumerate(headings)]
 
 
 def random_angles(n: int, bounds: tuple[float, float], seed: int) -> list[float]:
     """`n` headings uniform in `bounds` (deg), from `seed`."""
     if n < 1:
         raise ValueError(f"--random: expected >= 1, got {n}")
-    rng = np.random.default_rng(np.random.SeedSequence((seed, 7)))
-    return [float(a) for a in rng.uniform(bounds[0], bounds[1], n)]
+    return [float(a) for a in seeds.stream(seed, 7).uniform(bounds[0], bounds[1], n)]
 
 
 def load_subject(path: Path):
@@ -113,17 +120,17 @@ def _init_worker(subject: str, demo_path: str, init_noise: float) -> None:
         demo = load_demo(demo_path)
     task = make_task("pickup", "demo" if demo is not None else "scratch", demo=demo, horizon=policy.horizon)
     _WORKER.update(policy=policy, task=task, noise=init_noise,
-                   source=InProcessSampleSource(task.sim_params, task.layout))
+                   source=InProcessSampleSource(task.sim, task.layout))
 
 
 def run_trial(trial: Trial) -> dict:
     """One trial in this worker; returns its JSON-able result."""
-    from adroit_learner_node import pickup
+    from adroit_learner_node.tasks import pickup
     from adroit_learner_node.sample_source import EpisodeError, EpisodeRequest
 
     task, policy = _WORKER["task"], _WORKER["policy"]
     request = EpisodeRequest(noise_seed=trial.seed, noise_scale=0.0, init_seed=trial.seed,
-                             init_noise_fraction=_WORKER["noise"], object_yaw_rad=math.radians(trial.angle_deg))
+                             init_noise_fraction=_WORKER["noise"], heading_rad=math.radians(trial.angle_deg))
     row = {"index": trial.index, "angle_deg": trial.angle_deg, "seed": trial.seed}
     try:
         sample = _WORKER["source"].run(policy, request)
@@ -186,11 +193,12 @@ def plot_success_map(rows: list[dict], out: Path, title: str) -> Path:
     return out
 
 
-def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("subject", type=Path, metavar="POLICY_OR_DEMO", help="policy file or demonstration .mcap")
     parser.add_argument("--scene", choices=["pickup"], required=True)
     which = parser.add_mutually_exclusive_group(required=True)
-    which.add_argument("--angles", help="A0:A1:STEP, degrees")
+    which.add_argument("--headings", metavar="HEADINGS",
+                       help="tube headings, degrees: A0:A1:STEP (A1 included when on the grid) or A,B,C")
     which.add_argument("--random", type=int, help="N headings uniform in --range")
     parser.add_argument("--range", default="-15:15", help="A0:A1 degrees for --random (default %(default)s)")
     parser.add_argument("--trials", type=int, default=1, help="trials per heading")
@@ -202,25 +210,24 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: cores)")
 
 
-def run_evaluate(args) -> int:
+def run(args) -> int:
     """Run the trials and write DIR/summary.json, DIR/trials.jsonl, DIR/success_map.png."""
     if not 0 <= args.seed < 20_000:
         raise ValueError(f"--seed: expected 0 <= seed < 20000, got {args.seed}")
-    angles = (parse_angles(args.angles) if args.angles
-              else random_angles(args.random, parse_range(args.range), args.seed))
-    trials = make_trials(angles, args.trials, args.seed)
+    headings = (parse_headings(args.headings) if args.headings is not None
+                else random_angles(args.random, parse_range(args.range), args.seed))
+    trials = make_trials(headings, args.trials, args.seed)
     _, demo, kind = load_subject(args.subject)  # fail here, not in a worker, on a bad file
     args.out.mkdir(parents=True, exist_ok=True)
     rows = run_trials(args.subject, trials, args.demo, args.init_noise, max(1, args.workers))
     cost_name = "pickup_demo" if (demo is not None or args.demo) else "pickup_scratch"
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
-                if k in ("angles", "random", "range", "trials", "seed", "demo", "init_noise")}
+                if k in ("headings", "random", "range", "trials", "seed", "demo", "init_noise")}
     summary = summarize(rows, args.subject, kind, cost_name, settings)
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    with open(args.out / "trials.jsonl", "w") as f:
-        for r in rows:
-            f.write(json.dumps(r) + "\n")
+    atomic_write_json(args.out / "summary.json", summary)
+    atomic_write_text(args.out / "trials.jsonl", "".join(json.dumps(r) + "\n" for r in rows))
     plot_success_map(rows, args.out / "success_map.png", f"{args.subject.name} ({kind})")
+    cost = "none" if summary["mean_cost"] is None else f"{summary['mean_cost']:.4g}"
     print(f"{args.subject}: success {summary['successes']}/{summary['trials']} "
-          f"({summary['success_rate']:.0%}), mean cost {summary['mean_cost']:.4g}; outputs in {args.out}")
+          f"({summary['success_rate']:.0%}), mean cost {cost}; outputs in {args.out}")
     return 0

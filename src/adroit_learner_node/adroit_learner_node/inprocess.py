@@ -1,58 +1,51 @@
 """`InProcessSampleSource`: episodes on a simulated driver in this process, no ROS.
 
-It configures the driver exactly as a sim node with the same parameters would
-(`adroit_sim_node.node_params`), resets it as the node's ``reset`` does after the
-learner has set ``initial_state.*``, and runs the controller's own
+It opens the driver exactly as a sim node with the same `SimSettings` would
+(`adroit_sim_node.settings.open_driver`), resets it as the node's ``reset`` does
+after the learner has set ``initial_state.*`` (`reset`: the request's initial
+state, `EpisodeRequest.sim_settings`, draw 0), and runs the controller's own
 `EpisodeRunner` through `run_driver_episode`, so for the same seeds it records
 the same samples as `RosSampleSource` through the lockstep graph.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
+from dataclasses import replace
 
-from adroit_msgs_py import names
 from adroit_msgs_py.layout import StateLayout
 from adroit_msgs_py.payloads import Sample
 from adroit_learner_node.sample_source import EpisodeError, EpisodeRequest, SampleSource
-
-
-def sim_parameter_values(overrides: Mapping[str, object], request: EpisodeRequest | None = None) -> dict:
-    """The sim node's parameter values: its defaults, `overrides`, then the request's initial state."""
-    from adroit_sim_node import node_params
-
-    values = node_params.default_values()
-    values.update(overrides)
-    if request is not None:
-        values[names.PARAM_INITIAL_SEED] = int(request.init_seed)
-        values[names.PARAM_INITIAL_NOISE] = float(request.init_noise_fraction)
-        if request.object_yaw_rad is not None:
-            values[names.PARAM_INITIAL_YAW] = float(request.object_yaw_rad)
-    return values
+from adroit_policy_node.episode import EpisodeConfig, PolicyFault, run_driver_episode
+from adroit_policy_node.factory import build_controller
+from adroit_sim_node.settings import SimSettings, open_driver
 
 
 class InProcessSampleSource(SampleSource):
-    """One driver in this process, configured from sim parameters (e.g. `TaskSpec.sim_params`)."""
+    """One driver in this process, opened with a task's sim settings.
 
-    def __init__(self, sim_params: Mapping[str, object], layout: StateLayout, driver: str = "mujoco"):
-        from adroit_sim_node import node_params
-        from adroit_sim_node.driver import resolve_driver
+    Args:
+        sim: the settings (e.g. a task's).
+        layout: the state layout the controller assembles.
+        driver: a driver name that replaces the settings' (None: theirs, "mujoco" by default).
+    """
 
-        self.sim_params = {**sim_params, names.PARAM_DRIVER: driver}
+    def __init__(self, sim: SimSettings, layout: StateLayout, driver: str | None = None):
+        if not isinstance(sim, SimSettings):
+            raise TypeError(f"sim: expected SimSettings, got {type(sim).__name__}")
+        self.settings = sim if driver is None else replace(sim, driver=driver)
         self.layout = layout
-        values = sim_parameter_values(self.sim_params)
-        self.driver = resolve_driver(values[names.PARAM_DRIVER])()
-        self.driver.configure(node_params.build_config(values))
-        self.driver.activate()
+        self.driver = open_driver(self.settings)
         self._count = 0
+
+    def reset(self, request: EpisodeRequest) -> None:
+        """Restore the request's initial state, as the sim node's first reset after the
+        learner has set its ``initial_state.*`` parameters (draw 0)."""
+        self.driver.reset(request.sim_settings(self.settings).initial_state(draw=0))
 
     def run(self, policy, request: EpisodeRequest, sample_id: str | None = None) -> Sample:
         """One episode of `policy` from the request's initial state."""
-        from adroit_policy_node.controller import build_controller
-        from adroit_policy_node.episode import EpisodeConfig, PolicyFault, run_driver_episode
-        from adroit_sim_node import node_params
-
-        self.driver.reset(node_params.initial_state(sim_parameter_values(self.sim_params, request), draw=0))
+        self.reset(request)
         controller = build_controller(policy, self.layout)
         config = EpisodeConfig(ticks=policy.horizon, noise_seed=int(request.noise_seed),
                                noise_scale=float(request.noise_scale), noise_sigma=float(request.noise_sigma))

@@ -20,11 +20,11 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from adroit_msgs_py import names, qos
-from adroit_learner_node import pickup
 from adroit_learner_node.algorithm.config import load_config
+from adroit_learner_node.demo.replay import load_demo
 from adroit_learner_node.run import LearningRun, RunSettings
 from adroit_learner_node.sample_source import RosSampleSource
-from adroit_learner_node.tasks import make_task, task_config
+from adroit_learner_node.tasks import make_task, pickup, task_config
 
 _S, _I, _B = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_BOOL
 _D = ParameterType.PARAMETER_DOUBLE
@@ -43,8 +43,8 @@ PARAMETERS = (
     ("config", "", _S, "learner configuration YAML ('' = defaults)"),
     ("episode_timeout_s", 120, _I, "how long to wait for one episode, s"),
     ("demo", "", _S, "pickup: demonstration recording (.mcap) to start from ('' = from scratch)"),
-    ("yaw_spread_deg", 0.0, _D, "each episode's object heading uniform within +- this of the task's, deg "
-                                "(0 = every episode at the task's heading)"),
+    ("heading_spread_deg", 0.0, _D, "each episode's tube heading uniform within +- this of the task's, deg "
+                                    "(0 = every episode at the task's heading)"),
 )
 
 
@@ -85,14 +85,12 @@ class LearnerNode(Node):
         """The `RunSettings` of the parameters (ValueError names a bad one)."""
         return RunSettings(self.p(names.PARAM_ITERATIONS), self.p(names.PARAM_SAMPLES), self.p("seed"),
                            self.p(names.PARAM_OUTPUT_DIR), self.p("resume"),
-                           yaw_spread_deg=float(self.p("yaw_spread_deg")))
+                           heading_spread_deg=float(self.p("heading_spread_deg")))
 
     def _demo(self):
         """The `demo` parameter's demonstration, or None."""
         if not self.p("demo"):
             return None
-        from adroit_learner_node.demo.replay import load_demo
-
         return load_demo(self.p("demo"))
 
     def report(self, row: dict) -> None:

@@ -13,19 +13,21 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
 
-def atomic_save_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
-    """Write `arrays` to `path` so that a reader sees the old file or the new one, never half."""
+def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
+    """Write `path` through `write(file)` so that a reader sees the old file or the new one,
+    never half: a temporary file in the same directory, fsynced, then renamed over it."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            np.savez(f, **{k: np.asarray(v) for k, v in arrays.items()})
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -33,6 +35,21 @@ def atomic_save_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def atomic_save_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
+    """Write `arrays` to `path` atomically (`atomic_write`)."""
+    atomic_write(path, lambda f: np.savez(f, **{k: np.asarray(v) for k, v in arrays.items()}))
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write `text` (UTF-8) to `path` atomically (`atomic_write`)."""
+    atomic_write(path, lambda f: f.write(text.encode()))
+
+
+def atomic_write_json(path: Path, value: object) -> None:
+    """Write `value` as indented JSON to `path` atomically (`atomic_write`)."""
+    atomic_write_text(path, json.dumps(value, indent=2) + "\n")
 
 
 def load_npz(path: Path) -> dict[str, np.ndarray]:

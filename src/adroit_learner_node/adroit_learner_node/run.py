@@ -27,21 +27,18 @@ from pathlib import Path
 
 import numpy as np
 
-from adroit_msgs_py import names
 from adroit_msgs_py.layout import CYLINDER_NAMES
 from adroit_msgs_py.payloads import LinearGaussianPolicy
 from adroit_learner_node.algorithm.config import LearnerConfig
 from adroit_learner_node.algorithm.iteration import TrajectoryLearner
-from adroit_learner_node.outputs import MetricsLog, atomic_save_npz, load_npz, plot_learning_curve
+from adroit_learner_node import seeds
+from adroit_learner_node.outputs import MetricsLog, atomic_save_npz, atomic_write_json, load_npz, plot_learning_curve
 from adroit_learner_node.sample_source import EpisodeRequest, SampleSource
 from adroit_learner_node.tasks import TaskSpec
+from adroit_policy_node.policy_files import save_policy
 
 ROWS_KEY = "run_metrics_rows"
 """Checkpoint entry holding the metrics rows (JSON strings) of the finished iterations."""
-SEED_STRIDE = 10_000
-"""Episodes per run seed; seeds stay below the sim's 2**31 - 1 limit for run seeds < 200_000."""
-YAW_SEED_KEY = 0x9A3
-"""Second word of an episode's heading seed, so that the heading's draw is not the noise's."""
 
 
 @dataclass(frozen=True)
@@ -55,10 +52,10 @@ class RunSettings:
         out_dir: the run directory.
         resume: continue from the checkpoint in `out_dir`.
         noise_sigma: smoothing of the exploration noise in steps (paper: 2; 0 = white).
-        yaw_spread_deg: each episode's object heading is drawn uniform within +- this of the
-            task's own (its ``initial_state.object_yaw_rad``, 0 if unset), seeded by the episode;
+        heading_spread_deg: each episode's tube heading is drawn uniform within +- this of the
+            task's own (its ``initial_state.heading_rad``, 0 if unset), seeded by the episode;
             0 = every episode at the task's heading. A local policy that will be deployed over
-            a range of headings learns from that range (docs/generalize.md).
+            a range of headings learns from that range (docs/generalization.md).
     """
 
     iterations: int
@@ -67,12 +64,12 @@ class RunSettings:
     out_dir: Path
     resume: bool = False
     noise_sigma: float = 2.0
-    yaw_spread_deg: float = 0.0
+    heading_spread_deg: float = 0.0
 
     def __post_init__(self) -> None:
         # Each message starts with the field's name: `adroit learn` turns it into its option's.
-        if not (math.isfinite(self.yaw_spread_deg) and 0 <= self.yaw_spread_deg <= 90):
-            raise ValueError(f"yaw_spread_deg: expected a value in [0, 90], got {self.yaw_spread_deg}")
+        if not (math.isfinite(self.heading_spread_deg) and 0 <= self.heading_spread_deg <= 90):
+            raise ValueError(f"heading_spread_deg: expected a value in [0, 90], got {self.heading_spread_deg}")
         for name in ("iterations", "samples"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
@@ -132,25 +129,26 @@ class LearningRun:
     def _write_run_info(self) -> None:
         info = {"task": self.task.name, "variant": self.task.variant, "horizon": self.task.horizon,
                 "layout": self.task.layout.name, "iterations": self.settings.iterations,
-                "samples": self.settings.samples, "seed": self.settings.seed, "sim_params": self.task.sim_params,
-                "yaw_spread_deg": self.settings.yaw_spread_deg}
-        (self.out / "run.json").write_text(json.dumps(info, indent=2) + "\n")
+                "samples": self.settings.samples, "seed": self.settings.seed, "sim_params": self.task.sim.ros_parameters(changed_only=True),
+                "heading_spread_deg": self.settings.heading_spread_deg}
+        atomic_write_json(self.out / "run.json", info)
 
     def requests(self, iteration: int) -> list[EpisodeRequest]:
         """The N episodes of `iteration`: distinct noise and initial-state seeds."""
-        base = self.settings.seed * SEED_STRIDE + iteration * self.settings.samples
         noise = self.learner.initial_state_noise()
-        return [EpisodeRequest(noise_seed=base + i, init_seed=base + i, init_noise_fraction=noise,
-                               object_yaw_rad=self.episode_yaw(base + i), noise_sigma=self.settings.noise_sigma)
-                for i in range(self.settings.samples)]
+        episode_seeds = [seeds.learning_episode(self.settings.seed, iteration, self.settings.samples, j)
+                         for j in range(self.settings.samples)]
+        return [EpisodeRequest(noise_seed=s, init_seed=s, init_noise_fraction=noise,
+                               heading_rad=self.episode_heading(s), noise_sigma=self.settings.noise_sigma)
+                for s in episode_seeds]
 
-    def episode_yaw(self, episode_seed: int) -> float | None:
-        """The object heading of one episode, rad: None (the task's own) without a spread."""
-        spread = math.radians(self.settings.yaw_spread_deg)
+    def episode_heading(self, episode_seed: int) -> float | None:
+        """The tube heading of one episode, rad: None (the task's own) without a spread."""
+        spread = math.radians(self.settings.heading_spread_deg)
         if spread == 0:
             return None
-        centre = float(self.task.sim_params.get(names.PARAM_INITIAL_YAW, 0.0))
-        return centre + float(np.random.default_rng([episode_seed, YAW_SEED_KEY]).uniform(-spread, spread))
+        center = self.task.sim.heading_rad
+        return center + float(seeds.stream(episode_seed, seeds.HEADING_STREAM).uniform(-spread, spread))
 
     def policy(self) -> LinearGaussianPolicy:
         return close_valves(self.learner.policy(), self.task.closed_valves)
@@ -191,6 +189,4 @@ class LearningRun:
         return row
 
     def save_policy(self) -> Path:
-        from adroit_policy_node.policy_files import save_policy
-
         return save_policy(self.out / "policy.npz", self.policy())

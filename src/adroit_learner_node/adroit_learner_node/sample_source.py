@@ -24,10 +24,11 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from adroit_msgs_py import names, qos
 from adroit_msgs_py.payloads import Sample
+from adroit_sim_node.settings import SimSettings
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,8 @@ class EpisodeRequest:
         noise_scale: multiplier of the policy's covariance (0 = mean actions only).
         init_seed: seed of the initial-state perturbation.
         init_noise_fraction: perturbation as a fraction of each state variable's range.
-        object_yaw_rad: initial object yaw, or None for the scene's default.
+        heading_rad: the tube's initial heading (rad), or None for the sim's own
+            (``initial_state.heading_rad``: the task's).
         noise_sigma: smoothing of the exploration noise, in steps (paper: 2).
     """
 
@@ -47,8 +49,22 @@ class EpisodeRequest:
     noise_scale: float = 1.0
     init_seed: int = 0
     init_noise_fraction: float = 0.0
-    object_yaw_rad: float | None = None
+    heading_rad: float | None = None
     noise_sigma: float = 2.0
+
+    def sim_settings(self, sim: SimSettings) -> SimSettings:
+        """`sim` with this episode's initial state: its seed, noise fraction and, if given, heading."""
+        heading = sim.heading_rad if self.heading_rad is None else float(self.heading_rad)
+        return replace(sim, seed=int(self.init_seed), noise_fraction=float(self.init_noise_fraction),
+                       heading_rad=heading)
+
+    def sim_parameters(self) -> dict[str, object]:
+        """The sim's ``initial_state.*`` parameter values this episode sets (as `sim_settings`)."""
+        values: dict[str, object] = {names.PARAM_INITIAL_SEED: int(self.init_seed),
+                                     names.PARAM_INITIAL_NOISE: float(self.init_noise_fraction)}
+        if self.heading_rad is not None:
+            values[names.PARAM_INITIAL_HEADING] = float(self.heading_rad)
+        return values
 
 
 class EpisodeError(RuntimeError):
@@ -138,11 +154,7 @@ class RosWorker:
         """Reset the sim to the request's initial state and run one episode."""
         from std_srvs.srv import Trigger
 
-        sim_values = {names.PARAM_INITIAL_SEED: int(request.init_seed),
-                      names.PARAM_INITIAL_NOISE: float(request.init_noise_fraction)}
-        if request.object_yaw_rad is not None:
-            sim_values[names.PARAM_INITIAL_YAW] = float(request.object_yaw_rad)
-        self.set_parameters(names.SIM_NODE, sim_values)
+        self.set_parameters(names.SIM_NODE, request.sim_parameters())
         self.set_parameters(names.POLICY_NODE, {
             names.PARAM_EPISODE_TICKS: int(policy.horizon),
             names.PARAM_EPISODE_NOISE_SEED: int(request.noise_seed),

@@ -23,22 +23,22 @@ from pathlib import Path
 import numpy as np
 
 from adroit_msgs_py import geometry
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
+from adroit_learner_node import seeds
 from adroit_learner_node.algorithm.config import LearnerConfig, load_config
 from adroit_learner_node.inprocess import InProcessSampleSource
+from adroit_learner_node.outputs import atomic_write_json
 from adroit_learner_node.parallel import process_pool, worker_count
 from adroit_learner_node.run import LearningRun, RunSettings
 from adroit_learner_node.sample_source import EpisodeRequest
 from adroit_learner_node.tasks import make_task, task_config
-
-TEST_SEED_BASE = 900_000
-"""Initial-state seeds of test trials, apart from every training seed."""
-
+from adroit_policy_node.policy_files import load_policy
 
 def learn_job(job: dict) -> list[dict]:
     """One in-process learning run (a worker process's job: task, variant, options, iterations,
     samples, seed, out, sigma, config); returns its metrics rows."""
     task = make_task(job["task"], job["variant"], **job["options"])
-    source = InProcessSampleSource(task.sim_params, task.layout)
+    source = InProcessSampleSource(task.sim, task.layout)
     settings = RunSettings(job["iterations"], job["samples"], job["seed"], Path(job["out"]),
                            resume=True, noise_sigma=job["sigma"])
     try:
@@ -56,7 +56,7 @@ def smoothing_study(task: str, variant: str | None, sigmas: list[float], iterati
         curves = {s: [r["cost_mean"] for r in rows] for s, rows in zip(sigmas, pool.map(learn_job, jobs))}
     summary = {"task": task, "variant": variant, "iterations": iterations, "samples": samples,
                "cost_mean_by_sigma": {f"{s:g}": c for s, c in curves.items()}}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write_json(out / "summary.json", summary)
     _plot_curves(curves, out / "noise_smoothing.png", f"{make_task(task, variant, **(options or {})).title}: "
                  "exploration-noise smoothing (paper fig. 6)")
     return summary
@@ -81,20 +81,12 @@ def _plot_curves(curves: dict[float, list[float]], path: Path, title: str) -> No
     plt.close(fig)
 
 
-def _yaw(rotvecs: np.ndarray) -> np.ndarray:
-    """(T+1,) heading (deg) of the tube's axis for (T+1, 3) rotation vectors, unwrapped."""
-    yaws = [geometry.yaw_of_x_axis(geometry.rotvec_to_quat(r)) for r in rotvecs]
-    return np.degrees(np.unwrap(yaws))
-
-
 def _test(job: dict) -> dict:
     """Trials of a trained policy at one initial-state noise level, exploration off."""
-    from adroit_policy_node.policy_files import load_policy
-
     task = make_task(job["task"], job["variant"], **job["options"])
     policy = load_policy(Path(job["policy"]))
-    source = InProcessSampleSource(task.sim_params, task.layout)
-    trials = [EpisodeRequest(noise_seed=0, noise_scale=0.0, init_seed=TEST_SEED_BASE + i,
+    source = InProcessSampleSource(task.sim, task.layout)
+    trials = [EpisodeRequest(noise_seed=0, noise_scale=0.0, init_seed=seeds.study_test_trial(i),
                              init_noise_fraction=job["level"]) for i in range(job["trials"])]
     try:
         samples = source.collect(policy, [EpisodeRequest(noise_seed=0, noise_scale=0.0)] + trials)
@@ -105,8 +97,8 @@ def _test(job: dict) -> dict:
     figures = task.figures(states[1:])
     return {"label": job["label"], "level": job["level"], "dropped": int(figures["dropped"]),
             "success_rate": figures["success_rate"],
-            "reference_yaw_deg": _yaw(states[0][:, lay.slice("obj_rot")]).tolist(),
-            "yaw_deg": [_yaw(x[:, lay.slice("obj_rot")]).tolist() for x in states[1:]]}
+            "reference_yaw_deg": geometry.unwrapped_yaw_deg(states[0][:, lay.slice("obj_rot")]).tolist(),
+            "yaw_deg": [geometry.unwrapped_yaw_deg(x[:, lay.slice("obj_rot")]).tolist() for x in states[1:]]}
 
 
 def robustness_study(task: str, variant: str | None, levels: list[float], trials: int, iterations: int,
@@ -131,8 +123,8 @@ def robustness_study(task: str, variant: str | None, levels: list[float], trials
                         for label in runs}
     summary["success_rate"] = {label: {f"{r['level']:g}": r["success_rate"] for r in results
                                        if r["label"] == label} for label in runs}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (out / "trials.json").write_text(json.dumps(results) + "\n")
+    atomic_write_json(out / "summary.json", summary)
+    atomic_write_json(out / "trials.json", results)
     _plot_robustness(results, list(runs), levels, out / "robustness.png")
     return summary
 
@@ -147,7 +139,7 @@ def _plot_robustness(results: list[dict], labels: list[str], levels: list[float]
                              squeeze=False)
     for r in results:
         ax = axes[labels.index(r["label"]), levels.index(r["level"])]
-        t = np.arange(len(r["reference_yaw_deg"])) * 0.05
+        t = np.arange(len(r["reference_yaw_deg"])) * CONTROL_PERIOD_S
         for yaw in r["yaw_deg"]:
             ax.plot(t, yaw, color="tab:blue", alpha=0.4, lw=0.8)
         ax.plot(t, r["reference_yaw_deg"], color="k", lw=2)
@@ -164,7 +156,8 @@ def _plot_robustness(results: list[dict], labels: list[str], levels: list[float]
     plt.close(fig)
 
 
-def add_study_arguments(parser: argparse.ArgumentParser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``adroit study smoothing|robustness``."""
     sub = parser.add_subparsers(dest="study", required=True)
     for name, text in (("smoothing", "paper figure 6: exploration-noise smoothing"),
                        ("robustness", "paper figure 7: delayed robustification")):
@@ -186,7 +179,8 @@ def add_study_arguments(parser: argparse.ArgumentParser) -> None:
     rob.add_argument("--robustify-from", type=int, default=10)
 
 
-def run_study(args) -> int:
+def run(args: argparse.Namespace) -> int:
+    """``adroit study``: run the chosen study and print its figures."""
     args.out.mkdir(parents=True, exist_ok=True)
     config = load_config(args.config) if args.config else task_config(args.task)
     options = {"horizon": args.horizon} if args.horizon else {}

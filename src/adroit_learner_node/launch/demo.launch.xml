@@ -3,10 +3,10 @@
   the sim with the pickup scene, the teleop node (paper eq. 2) and the scripted operator, in /adroit, in real
   time, the operator starting at the first hand frame. Watch it with `ros2 topic echo /adroit/glove/joint_states`
   or record it with `ros2 bag record`; `adroit demo record` with the scripted operator records the same graph
-  in lockstep, reproducibly. The tube's heading: yaw_rad:=0.5 (rad, in [-pi, pi]).
+  in lockstep, reproducibly. The tube's heading: heading_rad:=0.5 (rad, in [-pi, pi]).
 -->
 <launch>
-  <arg name="yaw_rad" default="0.0"/>
+  <arg name="heading_rad" default="0.0"/>
   <arg name="timing" default="realtime"/>
 
   <group>
@@ -14,14 +14,14 @@
     <node pkg="adroit_sim_node" exec="sim" name="sim" output="screen">
       <param name="timing" value="$(var timing)"/>
       <param name="scene" value="pickup"/>
-      <param name="initial_state.object_yaw_rad" value="$(var yaw_rad)"/>
+      <param name="initial_state.heading_rad" value="$(var heading_rad)"/>
     </node>
     <node pkg="adroit_policy_node" exec="teleop" name="teleop" output="screen">
       <param name="timing" value="$(var timing)"/>
     </node>
     <node pkg="adroit_learner_node" exec="operator" name="operator" output="screen">
       <param name="timing" value="$(var timing)"/>
-      <param name="object_yaw_rad" value="$(var yaw_rad)"/>
+      <param name="heading_rad" value="$(var heading_rad)"/>
       <param name="autostart" value="true"/>
     </node>
   </group>

@@ -1,4 +1,4 @@
-"""Names, sizes and state/action layouts of the ADROIT hand (DESIGN.md section 6).
+"""Names, sizes and state/action layouts of the ADROIT hand (docs/architecture.md, State and action layouts).
 
 Everything that indexes a state or action vector goes through this module: the
 joint, cylinder and touch-site names in the order the contract publishes them,

@@ -7,7 +7,7 @@ a worker namespace such as ``/adroit/w0`` resolves them there. ``/clock`` and
 
 DEFAULT_NAMESPACE = "/adroit"
 
-# Topics (DESIGN.md section 3).
+# Topics (docs/architecture.md, "The message contract").
 JOINT_STATES = "joint_states"
 CYLINDER_STATES = "cylinder_states"
 TACTILE_STATES = "tactile_states"
@@ -61,7 +61,7 @@ PARAM_WRIST_FORCE = "wrist_force_n"
 PARAM_COMMAND_TIMEOUT = "command_timeout_s"
 PARAM_RESET_MATCH_TIMEOUT = "reset_match_timeout_s"
 PARAM_INITIAL_POSE = "initial_state.hand_pose"
-PARAM_INITIAL_YAW = "initial_state.object_yaw_rad"
+PARAM_INITIAL_HEADING = "initial_state.heading_rad"
 PARAM_INITIAL_NOISE = "initial_state.noise_fraction"
 PARAM_INITIAL_SEED = "initial_state.seed"
 PARAM_NOISE_PREFIX = "noise."
@@ -92,7 +92,8 @@ TELEOP_NODE = "teleop"
 LEARNER_NODE = "learner"
 
 # Simulated hardware: scene orientation (positioning), and noise parameter groups
-# ("noise.<group>", the fields of adroit_sim_node.mocap.NoiseConfig).
+# ("noise.<group>", the fields of adroit_sim_node.mocap.NoiseConfig). Every sim parameter
+# is a field of adroit_sim_node.settings.SimSettings (its table `PARAMETERS`).
 PARAM_GRAVITY = "gravity"
 PARAM_NOISE_GROUPS = (
     "joint_position_rad",

@@ -1,4 +1,4 @@
-"""The neural-network and nearest-neighbour policy payloads, and a decoder for every policy kind.
+"""The neural-network and nearest-neighbor policy payloads, and a decoder for every policy kind.
 
 Like `adroit_msgs_py.payloads`, each payload is a frozen dataclass validated on
 construction, carried as a `bundle` in a std_msgs/Float64MultiArray on the
@@ -6,11 +6,12 @@ construction, carried as a `bundle` in a std_msgs/Float64MultiArray on the
 builds its torch network from them.
 
 * `NeuralNetworkPolicy` (``NeuralNetworkPolicy/1``): a ReLU MLP
-  u = W_L relu(... relu(W_1 z + b_1) ...) + b_L on normalised features
+  u = W_L relu(... relu(W_1 z + b_1) ...) + b_L on normalized features
   z = (f - input_mean) / input_std, where f is chosen by `selector` (see
   `SELECTORS`). Time-invariant unless its selector ends in ``+time`` (then the
   episode's control step is its last input); optional constant exploration factor `chol`.
-* `NearestNeighbourPolicySet` (``NearestNeighbourPolicySet/1``): N local
+* `NearestNeighborPolicySet` (``NearestNeighborPolicySet/1``; the earlier spelling
+  ``NearestNeighbourPolicySet/1`` is still decoded): N local
   `LinearGaussianPolicy` objects of one shape, each with the key value of the
   initial state it was trained from (by default the object's orientation); the
   controller runs the one whose key is nearest (Euclidean) to the episode's
@@ -61,7 +62,7 @@ def with_time(selector: str) -> str:
 
 MAX_LAYERS = 64
 DEFAULT_KEY_SEGMENTS: tuple[str, ...] = ("obj_rot",)
-"""Default nearest-neighbour key: the object's initial orientation (rotation vector, rad)."""
+"""Default nearest-neighbor key: the object's initial orientation (rotation vector, rad)."""
 
 
 def _version(value: int) -> int:
@@ -73,7 +74,7 @@ def _version(value: int) -> int:
 
 @dataclass(frozen=True, eq=False)
 class NeuralNetworkPolicy:
-    """A ReLU MLP policy with its input normalisation; time-invariant unless its selector is `timed`.
+    """A ReLU MLP policy with its input normalization; time-invariant unless its selector is `timed`.
 
     Attributes:
         weights: per layer (out_i, in_i) matrices, torch's nn.Linear layout.
@@ -170,7 +171,7 @@ class NeuralNetworkPolicy:
 
 
 @dataclass(frozen=True, eq=False)
-class NearestNeighbourPolicySet:
+class NearestNeighborPolicySet:
     """Local linear-Gaussian policies, each keyed by the initial state it was trained from.
 
     Attributes:
@@ -187,7 +188,9 @@ class NearestNeighbourPolicySet:
     key_segments: tuple[str, ...] = DEFAULT_KEY_SEGMENTS
     version: int = 0
 
-    SCHEMA = "NearestNeighbourPolicySet/1"
+    SCHEMA = "NearestNeighborPolicySet/1"
+    LEGACY_SCHEMAS = ("NearestNeighbourPolicySet/1",)
+    """Earlier spellings of `SCHEMA`, still decoded so that existing files and senders keep working."""
     _STACKED = ("K", "k", "chol", "x_nominal", "u_nominal")
 
     def __post_init__(self) -> None:
@@ -239,8 +242,9 @@ class NearestNeighbourPolicySet:
         return bundle.encode(self.SCHEMA, arrays, meta)
 
     @classmethod
-    def from_msg(cls, msg: Float64MultiArray) -> NearestNeighbourPolicySet:
-        arrays, meta = bundle.decode(msg, cls.SCHEMA)
+    def from_msg(cls, msg: Float64MultiArray) -> NearestNeighborPolicySet:
+        label = msg.layout.dim[0].label.removeprefix("schema=") if msg.layout.dim else ""
+        arrays, meta = bundle.decode(msg, label if label in cls.LEGACY_SCHEMAS else cls.SCHEMA)
         bundle.require(arrays, cls.SCHEMA, ("keys", "local_versions", *cls._STACKED))
         try:
             dt = float(meta["dt"])
@@ -260,11 +264,13 @@ class NearestNeighbourPolicySet:
                    version=_meta_int(meta, cls.SCHEMA, "version"))
 
 
-Policy = LinearGaussianPolicy | NeuralNetworkPolicy | NearestNeighbourPolicySet
+Policy = LinearGaussianPolicy | NeuralNetworkPolicy | NearestNeighborPolicySet
 POLICY_TYPES: dict[str, type] = {
-    cls.SCHEMA: cls for cls in (LinearGaussianPolicy, NeuralNetworkPolicy, NearestNeighbourPolicySet)
+    cls.SCHEMA: cls for cls in (LinearGaussianPolicy, NeuralNetworkPolicy, NearestNeighborPolicySet)
 }
 """Every policy payload type by its schema label."""
+_LEGACY_POLICY_TYPES: dict[str, type] = {schema: NearestNeighborPolicySet
+                                         for schema in NearestNeighborPolicySet.LEGACY_SCHEMAS}
 
 
 def schema_of(msg: Float64MultiArray) -> str:
@@ -280,7 +286,7 @@ def decode_policy(msg: Float64MultiArray) -> Policy:
     """Decode any policy payload by its schema; ValueError names an unknown schema or the defect."""
     schema = schema_of(msg)
     try:
-        cls = POLICY_TYPES[schema]
+        cls = POLICY_TYPES[schema] if schema in POLICY_TYPES else _LEGACY_POLICY_TYPES[schema]
     except KeyError:
         raise ValueError(f"schema: unknown policy schema {schema!r}; expected one of {sorted(POLICY_TYPES)}") from None
     return cls.from_msg(msg)

@@ -1,4 +1,4 @@
-"""QoS profiles of the ADROIT graph (DESIGN.md section 3).
+"""QoS profiles of the ADROIT graph (docs/architecture.md, The message contract).
 
 Publishers are reliable so that every kind of subscriber can match. Sensor
 subscribers in realtime use best-effort (`SENSOR_SUB`), where a lost frame is

@@ -1,4 +1,4 @@
-"""Assembly of the state vector x (DESIGN.md section 6) from sensor readings.
+"""Assembly of the state vector x (docs/architecture.md, State and action layouts) from sensor readings.
 
 The controller assembles x from the topics; the in-process sample source
 assembles it from a driver reading. Both call `assemble_state`, so the two

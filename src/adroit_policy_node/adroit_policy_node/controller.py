@@ -1,10 +1,14 @@
-"""The controller interface every policy kind implements, and the factory that validates a payload.
+"""The controller interface every policy kind implements, and its errors and checks.
 
 A `Controller` is what the node holds between episodes. At the start of an
 episode it is asked for the `EpisodeController` that runs this episode: a
-linear-Gaussian or neural-network policy returns itself, a nearest-neighbour
+linear-Gaussian or neural-network policy returns itself, a nearest-neighbor
 set returns the local policy nearest to the initial state. The episode
 controller gives the mean action and the exploration factor of each step.
+
+The concrete kinds live in `lg_policy`, `nn_policy` and `nearest`; the factory that
+validates a payload and picks the kind is `adroit_policy_node.factory.build_controller`.
+This module imports none of them, so each kind depends on it and not the reverse.
 """
 
 from __future__ import annotations
@@ -14,13 +18,11 @@ from typing import Protocol
 
 import numpy as np
 
-from adroit_msgs_py.layout import ACTION_DIM, StateLayout
-from adroit_msgs_py.payloads import LinearGaussianPolicy
-from adroit_msgs_py.policy_payloads import NearestNeighbourPolicySet, NeuralNetworkPolicy, Policy
+from adroit_msgs_py.layout import StateLayout
 
 KIND_LINEAR_GAUSSIAN = "linear_gaussian"
 KIND_NEURAL_NETWORK = "neural_network"
-KIND_NEAREST_NEIGHBOUR = "nearest_neighbour"
+KIND_NEAREST_NEIGHBOR = "nearest_neighbor"
 
 Observations = Mapping[str, np.ndarray]
 """Per-frame readings beside x, by name (e.g. ``"tactile"``: (21,) N)."""
@@ -53,30 +55,6 @@ class Controller(Protocol):
 
 class PolicyRefused(ValueError):
     """A policy that does not fit this controller; the message names the problem."""
-
-
-def build_controller(policy: Policy, layout: StateLayout, du: int = ACTION_DIM) -> Controller:
-    """Validate `policy` against `layout` and the action size and wrap it for execution.
-
-    Raises:
-        PolicyRefused: naming the mismatch (state or action dimension, NN input
-            size for its selector, nearest-neighbour key segments).
-    """
-    # Imported here: nn_policy pulls in torch, which only NN policies need.
-    if isinstance(policy, LinearGaussianPolicy):
-        from adroit_policy_node.lg_policy import LinearGaussianController
-        controller = LinearGaussianController(policy, layout)
-    elif isinstance(policy, NeuralNetworkPolicy):
-        from adroit_policy_node.nn_policy import NeuralNetworkController
-        controller = NeuralNetworkController(policy, layout)
-    elif isinstance(policy, NearestNeighbourPolicySet):
-        from adroit_policy_node.nearest import NearestNeighbourController
-        controller = NearestNeighbourController(policy, layout)
-    else:
-        raise PolicyRefused(f"policy: unsupported type {type(policy).__name__}")
-    if controller.du != du:
-        raise PolicyRefused(f"{controller.kind}: expected {du} actions, got {controller.du}")
-    return controller
 
 
 def check_horizon(controller: Controller, ticks: int) -> None:

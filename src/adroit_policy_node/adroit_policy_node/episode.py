@@ -23,6 +23,7 @@ import numpy as np
 from adroit_msgs_py.layout import N_CYLINDERS, StateLayout
 from adroit_msgs_py.payloads import Sample
 from adroit_msgs_py.stamps import NS_PER_S
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
 from adroit_policy_node.controller import Controller, EpisodeController
 from adroit_policy_node.noise import DEFAULT_SIGMA_STEPS, smoothed_noise
 
@@ -185,7 +186,7 @@ class EpisodeRunner:
 
 
 def run_driver_episode(driver, controller: Controller, layout: StateLayout, config: EpisodeConfig,
-                       sample_id: str, control_period_s: float = 0.05,
+                       sample_id: str, control_period_s: float = CONTROL_PERIOD_S,
                        meta: Mapping[str, str] | None = None) -> Sample:
     """One episode on a simulated hand driver in this process, as the lockstep graph runs it.
 

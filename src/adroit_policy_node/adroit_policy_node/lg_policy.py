@@ -1,8 +1,12 @@
-"""Execution of a time-varying linear-Gaussian policy (paper section 5).
+"""Execution of a time-varying linear-Gaussian policy (paper section 5) on the controller side.
 
 mean_t(x) = u_nominal_t + k_t + K_t (x - x_nominal_t), which is u_t = K_t x_t + k_t
 when the learner sends zero nominal trajectories; the exploration factor of
 step t is the Cholesky factor chol_t of C_t.
+
+`LinearGaussianRunner` runs a `LinearGaussianPolicy` payload, one step per control
+period. It is not the learner's `adroit_learner_node.algorithm.lqg.LinearGaussianController`,
+the (K, k, Sigma) trajectory distribution the algorithm optimizes and exports as that payload.
 """
 
 from __future__ import annotations
@@ -16,8 +20,8 @@ from adroit_policy_node.controller import KIND_LINEAR_GAUSSIAN, EpisodeControlle
 KIND = KIND_LINEAR_GAUSSIAN
 
 
-class LinearGaussianController:
-    """A `LinearGaussianPolicy` validated against a layout; its own episode controller."""
+class LinearGaussianRunner:
+    """A `LinearGaussianPolicy` validated against a layout; a `Controller` and its own episode controller."""
 
     kind = KIND
 

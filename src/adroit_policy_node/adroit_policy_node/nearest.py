@@ -1,4 +1,4 @@
-"""The nearest-neighbour policy (paper section 8.3).
+"""The nearest-neighbor policy (paper section 8.3).
 
 At the start of an episode the key of the initial state (by default the
 object's orientation, the rotation vector obj_rot in rad) is compared, by
@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 
 from adroit_msgs_py.layout import StateLayout
-from adroit_msgs_py.policy_payloads import NearestNeighbourPolicySet
-from adroit_policy_node.controller import KIND_NEAREST_NEIGHBOUR, EpisodeController, Observations, PolicyRefused, check_state_dim
-from adroit_policy_node.lg_policy import LinearGaussianController
+from adroit_msgs_py.policy_payloads import NearestNeighborPolicySet
+from adroit_policy_node.controller import KIND_NEAREST_NEIGHBOR, EpisodeController, Observations, PolicyRefused, check_state_dim
+from adroit_policy_node.lg_policy import LinearGaussianRunner
 
-KIND = KIND_NEAREST_NEIGHBOUR
+KIND = KIND_NEAREST_NEIGHBOR
 
 
 def key_of(layout: StateLayout, segments: tuple[str, ...], x: np.ndarray) -> np.ndarray:
@@ -23,7 +23,7 @@ def key_of(layout: StateLayout, segments: tuple[str, ...], x: np.ndarray) -> np.
     return np.concatenate([x[layout.slice(s)] for s in segments])
 
 
-def _check_key(policy: NearestNeighbourPolicySet, layout: StateLayout) -> None:
+def _check_key(policy: NearestNeighborPolicySet, layout: StateLayout) -> None:
     for seg in policy.key_segments:
         try:
             layout.slice(seg)
@@ -36,12 +36,12 @@ def _check_key(policy: NearestNeighbourPolicySet, layout: StateLayout) -> None:
         )
 
 
-class NearestNeighbourController:
-    """A `NearestNeighbourPolicySet` validated against a layout."""
+class NearestNeighborController:
+    """A `NearestNeighborPolicySet` validated against a layout."""
 
     kind = KIND
 
-    def __init__(self, policy: NearestNeighbourPolicySet, layout: StateLayout):
+    def __init__(self, policy: NearestNeighborPolicySet, layout: StateLayout):
         check_state_dim(KIND, policy.dx, layout)
         _check_key(policy, layout)
         self.policy = policy
@@ -49,7 +49,7 @@ class NearestNeighbourController:
         self.version = policy.version
         self.du = policy.du
         self.horizon: int | None = policy.horizon
-        self.local = tuple(LinearGaussianController(p, layout) for p in policy.policies)
+        self.local = tuple(LinearGaussianRunner(p, layout) for p in policy.policies)
 
     def select(self, x0: np.ndarray) -> int:
         """Index of the local policy nearest to the initial state x0 (dx,)."""

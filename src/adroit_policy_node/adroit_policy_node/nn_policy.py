@@ -1,4 +1,4 @@
-"""The neural-network policy (paper section 8.4): a ReLU MLP on selected, normalised features.
+"""The neural-network policy (paper section 8.4): a ReLU MLP on selected, normalized features.
 
     f = features(selector, x, obs[, t])     see `adroit_msgs_py.policy_payloads.SELECTORS`
     z = (f - input_mean) / input_std
@@ -77,7 +77,7 @@ def features(selector: str, layout: StateLayout, x: np.ndarray, obs: Observation
 
 
 def build_mlp(n_in: int, n_out: int, config: MLPConfig = MLPConfig(), seed: int = 0) -> nn.Sequential:
-    """A freshly initialised float64 MLP n_in -> config.hidden_layers x config.width (ReLU) -> n_out."""
+    """A freshly initialized float64 MLP n_in -> config.hidden_layers x config.width (ReLU) -> n_out."""
     generator_state = torch.random.get_rng_state()
     torch.manual_seed(seed)
     sizes = [n_in] + [config.width] * config.hidden_layers + [n_out]
@@ -100,7 +100,7 @@ def _linear_layers(module: nn.Sequential) -> list[nn.Linear]:
 
 def policy_from_module(module: nn.Sequential, input_mean: np.ndarray, input_std: np.ndarray,
                        selector: str, chol: np.ndarray | None = None, version: int = 0) -> NeuralNetworkPolicy:
-    """Export a trained Linear/ReLU Sequential with its input normalisation as a payload."""
+    """Export a trained Linear/ReLU Sequential with its input normalization as a payload."""
     linears = _linear_layers(module)
     return NeuralNetworkPolicy(
         weights=tuple(m.weight.detach().double().numpy() for m in linears),

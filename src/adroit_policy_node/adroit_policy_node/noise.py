@@ -1,10 +1,10 @@
-"""Exploration noise drawn in advance per episode (paper section 5, DESIGN.md section 8).
+"""Exploration noise drawn in advance per episode (paper section 5, docs/learner.md).
 
     eps = randn(T, du)                        numpy Generator seeded with `seed`
     eps[:, i] = gaussian_filter1d(eps[:, i], sigma)   temporal smoothing, sigma in steps
-    eps[:, i] /= sqrt(var(eps[:, i]))         renormalise to unit variance per dimension
+    eps[:, i] /= sqrt(var(eps[:, i]))         renormalize to unit variance per dimension
 
-as in the GPS codebase's ``generate_noise`` (its renormalisation divides by the
+as in the GPS codebase's ``generate_noise`` (its renormalization divides by the
 empirical standard deviation, without removing the mean). The executed noise of
 step t is then ``noise_scale * chol_t @ eps[t]``. `smoothed_noise` is the one
 definition: the controller, its tests and the learner all call it.

@@ -1,7 +1,8 @@
 """Policy files: every policy kind saved and loaded in safe formats.
 
 A file holds exactly what the ``policy`` message holds: the payload's schema
-(``LinearGaussianPolicy/1``, ``NeuralNetworkPolicy/1``, ``NearestNeighbourPolicySet/1``),
+(``LinearGaussianPolicy/1``, ``NeuralNetworkPolicy/1``, ``NearestNeighborPolicySet/1``;
+files written with the earlier spelling ``NearestNeighbourPolicySet/1`` still load),
 its string metadata and its named float64 arrays, plus a file-format tag.
 Loading rebuilds the message and decodes it, so a file is validated by the
 same code as a message.

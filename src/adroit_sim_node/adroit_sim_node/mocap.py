@@ -48,7 +48,7 @@ class NoiseConfig:
 
     @classmethod
     def zero(cls) -> "NoiseConfig":
-        """No noise at all (tests of exact behaviour)."""
+        """No noise at all (tests of exact behavior)."""
         return cls(**{f.name: 0.0 for f in fields(cls)})
 
 

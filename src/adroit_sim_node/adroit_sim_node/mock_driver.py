@@ -27,18 +27,18 @@ from adroit_msgs_py.layout import (
     N_JOINTS,
     N_TOUCH,
 )
+from adroit_msgs_py.timing import PHYSICS_STEP_S, STEPS_PER_PERIOD
 from adroit_sim_node import scenes
 from adroit_sim_node.driver import DriverConfig, HandDriver, HandReading, measure
 from adroit_sim_node.mocap import NoiseConfig
 from adroit_sim_node.pneumatics import Pneumatics
 
-PHYSICS_TIMESTEP_S = 0.002
-RESET_STEPS = 25
-"""Sim time a reset takes: one 50 ms control period (as the MuJoCo driver)."""
+NS_PER_S = 1_000_000_000
+RESET_STEPS = STEPS_PER_PERIOD
+"""Sim time a reset takes: one control period (as the MuJoCo driver)."""
 V_MAX_RAD_S = 5.0
 """Joint speed at a full supply-pressure difference, rad/s."""
 NOMINAL_MOMENT_ARM_M = 0.01
-NS_PER_S = 1_000_000_000
 
 _ACTUATED = np.array([JOINT_NAMES.index(j) for j in ACTUATED_JOINTS])
 _FIRST = np.array(PAIR_FIRST_INDEX)
@@ -53,10 +53,10 @@ class MockDriver(HandDriver):
     name = "mock"
     supports_reset = True
     supports_step = True
-    physics_dt_s = PHYSICS_TIMESTEP_S
+    physics_dt_s = PHYSICS_STEP_S
 
     def on_configure(self, config: DriverConfig) -> None:
-        self.pneumatics = Pneumatics(config.pneumatics, PHYSICS_TIMESTEP_S)
+        self.pneumatics = Pneumatics(config.pneumatics, PHYSICS_STEP_S)
         self.noise: NoiseConfig = config.noise
         self._limits = scenes.joint_limits_array()
         self._q = np.zeros(N_JOINTS)
@@ -105,10 +105,10 @@ class MockDriver(HandDriver):
         for _ in range(n):
             p = self.pneumatics.pressure_kpa
             self.pneumatics.advance(1)
-            self._q[_ACTUATED] += PHYSICS_TIMESTEP_S * V_MAX_RAD_S * (p[_SECOND] - p[_FIRST]) / p_s
+            self._q[_ACTUATED] += PHYSICS_STEP_S * V_MAX_RAD_S * (p[_SECOND] - p[_FIRST]) / p_s
             self._q = np.clip(self._q, self._limits[:, 0], self._limits[:, 1])
             self._q[_DIP] = np.minimum(scenes.DIP_PIP_RATIO * self._q[_PIP], self._limits[_DIP, 1])
-        self._qdot = (self._q - q0) / (n * PHYSICS_TIMESTEP_S)
+        self._qdot = (self._q - q0) / (n * PHYSICS_STEP_S)
         self._steps += n
 
     def on_read(self) -> HandReading:
@@ -120,5 +120,5 @@ class MockDriver(HandDriver):
                      pressure_rate_kpa_s=self.pneumatics.rate_kpa_s(), touch_n=np.zeros(N_TOUCH))
         if self._markers is not None:
             truth.update(markers=self._markers, marker_vel=np.zeros_like(self._markers))
-        return measure(self._steps * round(PHYSICS_TIMESTEP_S * NS_PER_S), truth,
+        return measure(self._steps * round(PHYSICS_STEP_S * NS_PER_S), truth,
                        self.pneumatics.force_per_kpa, self.noise, self._rng)

@@ -1,4 +1,4 @@
-"""The ADROIT hand model, built in code with `mujoco.MjSpec` (DESIGN.md section 5).
+"""The ADROIT hand model, built in code with `mujoco.MjSpec` (docs/sim.md, "The model").
 
 From the ADROIT files that gymnasium-robotics ships (`adroit_model.xml`: the 24-joint
 hand; `adroit_assets.xml`: defaults, meshes, the 44 fixed tendons, the position
@@ -13,11 +13,11 @@ Actuator convention: actuator `c` pulls tendon ``T_c`` with force f = ctrl >= 0 
 cylinder drives its joint towards negative angles and the second towards positive
 angles (finger J2/J1 flexion, wrist WRJ1/WRJ0 positive, THJ3 flexion...).
 
-Solver (`configure_solver`): 2 ms step, implicitfast integrator, Newton solver with
-at most 20 iterations and no noslip iterations. The shipped files ask for 20 noslip
-iterations, which roughly triples the cost of a step; noslip only removes the small
-residual slip of soft contacts, which at 2 ms and the hand's slow contact motions is
-not visible (see docs/sim.md for the check).
+Solver (`configure_solver`): 2 ms step (`adroit_msgs_py.timing.PHYSICS_STEP_S`), implicitfast
+integrator, Newton solver with at most 20 iterations and no noslip iterations. The shipped
+files ask for 20 noslip iterations, which roughly triples the cost of a step; noslip only
+removes the small residual slip of soft contacts, which at 2 ms and the hand's slow contact
+motions is not visible (see docs/sim.md for the check).
 """
 
 from __future__ import annotations
@@ -39,13 +39,9 @@ from adroit_msgs_py.layout import (
     TENDON_PREFIX,
     TOUCH_SITE_NAMES,
 )
+from adroit_msgs_py.timing import PHYSICS_STEP_S
 from adroit_sim_node import scenes
 from adroit_sim_node.pneumatics import PneumaticsConfig
-
-PHYSICS_TIMESTEP_S = 0.002
-CONTROL_PERIOD_S = 0.05
-PHYSICS_STEPS_PER_CONTROL = round(CONTROL_PERIOD_S / PHYSICS_TIMESTEP_S)
-"""25 physics steps of 2 ms per 50 ms control period (20 Hz)."""
 
 HAND_ROOT_BODY = "wrist"
 PALM_BODY = "palm"
@@ -133,7 +129,7 @@ def add_tendon_actuators(spec: mujoco.MjSpec, pneumatics: PneumaticsConfig) -> l
 def configure_solver(spec: mujoco.MjSpec) -> None:
     """2 ms implicitfast, Newton <= 20 iterations, no noslip; MuJoCo's auto-reset off (we reset)."""
     opt = spec.option
-    opt.timestep = PHYSICS_TIMESTEP_S
+    opt.timestep = PHYSICS_STEP_S
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     opt.iterations = 20

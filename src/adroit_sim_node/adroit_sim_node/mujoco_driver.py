@@ -11,8 +11,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from adroit_msgs_py.layout import (MARKER_NAMES, N_CYLINDERS, PAIR_FIRST_INDEX,
-                                   PAIR_SECOND_INDEX)
+from adroit_msgs_py.layout import MARKER_NAMES, N_CYLINDERS, PAIR_FIRST_INDEX, PAIR_SECOND_INDEX
+from adroit_msgs_py.timing import PHYSICS_STEP_S, STEPS_PER_PERIOD
 from adroit_sim_node import scenes
 from adroit_sim_node.driver import (
     ConfigurationError,
@@ -23,17 +23,12 @@ from adroit_sim_node.driver import (
     all_finite,
     measure,
 )
-from adroit_sim_node.model import (
-    PHYSICS_STEPS_PER_CONTROL as RESET_STEPS,
-    PHYSICS_TIMESTEP_S,
-    TUBE_BODY,
-    HandModel,
-    compile_hand,
-    tendon_jacobian,
-)
+from adroit_sim_node.model import TUBE_BODY, HandModel, compile_hand, tendon_jacobian
 from adroit_sim_node.pneumatics import Pneumatics
 
 NS_PER_S = 1_000_000_000
+RESET_STEPS = STEPS_PER_PERIOD
+"""Sim time a reset takes: one control period."""
 _FIRST = np.array(PAIR_FIRST_INDEX)
 _SECOND = np.array(PAIR_SECOND_INDEX)
 
@@ -44,7 +39,7 @@ class MujocoDriver(HandDriver):
     name = "mujoco"
     supports_reset = True
     supports_step = True
-    physics_dt_s = PHYSICS_TIMESTEP_S
+    physics_dt_s = PHYSICS_STEP_S
 
     def on_configure(self, config: DriverConfig) -> None:
         try:
@@ -52,10 +47,10 @@ class MujocoDriver(HandDriver):
         except ValueError as exc:  # mujoco reports compile errors as ValueError
             raise ConfigurationError(f"mujoco: cannot build scene {config.scene.name!r}: {exc}") from exc
         self.data = mujoco.MjData(self.hand.model)
-        self.pneumatics = Pneumatics(config.pneumatics, PHYSICS_TIMESTEP_S)
+        self.pneumatics = Pneumatics(config.pneumatics, PHYSICS_STEP_S)
         self.noise = config.noise
         self._jacobian = tendon_jacobian(self.hand.model)
-        self._dt_ns = round(PHYSICS_TIMESTEP_S * NS_PER_S)
+        self._dt_ns = round(PHYSICS_STEP_S * NS_PER_S)
         self._steps = 0
         self._rng = np.random.default_rng(0)
         self._fresh = False
@@ -128,7 +123,7 @@ class MujocoDriver(HandDriver):
         """
         m, d, hand = self.hand.model, self.data, self.hand
         q_hand = d.qpos[hand.qpos_adr].copy()
-        for _ in range(round(seconds / PHYSICS_TIMESTEP_S)):
+        for _ in range(round(seconds / PHYSICS_STEP_S)):
             mujoco.mj_step(m, d)
             d.qpos[hand.qpos_adr] = q_hand
             d.qvel[hand.dof_adr] = 0.0
@@ -181,7 +176,7 @@ class MujocoDriver(HandDriver):
             return
         warned = [mujoco.mjtWarning(i).name for i, n in enumerate(d.warning.number) if n]
         raise SimulationUnstable(
-            f"mujoco: physics diverged at t={self._steps * PHYSICS_TIMESTEP_S:.3f} s "
+            f"mujoco: physics diverged at t={self._steps * PHYSICS_STEP_S:.3f} s "
             f"(warnings {warned or 'none'}, finite state {np.isfinite(d.qpos).all()})")
 
     def on_read(self) -> HandReading:

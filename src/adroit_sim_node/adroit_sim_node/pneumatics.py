@@ -1,4 +1,4 @@
-"""Pneumatic cylinder dynamics (DESIGN.md section 5).
+"""Pneumatic cylinder dynamics (docs/sim.md, "Pneumatics").
 
 Each of the 40 cylinders has a chamber pressure p (kPa gauge) driven by its valve
 command u in [-1, 1] (+1 open to supply, -1 open to exhaust, 0 closed):

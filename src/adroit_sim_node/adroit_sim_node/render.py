@@ -6,10 +6,10 @@ vectors in the `HAND` (88) or `HAND_OBJECT` (100) layout: q and the object's
 position and rotation vector are read through the layout and drawn (the tube's
 roll about its axis is not in the state, as the markers cannot see it).
 
-CLI::
+The ``adroit render`` subcommand (`add_arguments`, `run`)::
 
-    python -m adroit_sim_node.render --states run.npy --scene rotation --out run.mp4
-    python -m adroit_sim_node.render --live --scene pickup --seconds 2 --policy random --out live.gif
+    adroit render --states run.npy --scene rotation --out run.mp4
+    adroit render --live --scene pickup --seconds 2 --policy random --out live.gif
 """
 
 from __future__ import annotations
@@ -18,13 +18,16 @@ import argparse
 import os
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from adroit_msgs_py.geometry import rotvec_to_quat
-from adroit_msgs_py.layout import HAND, HAND_OBJECT, StateLayout
+from adroit_msgs_py.layout import HAND, HAND_OBJECT, N_CYLINDERS, StateLayout
+from adroit_msgs_py.timing import CONTROL_PERIOD_S, CONTROL_RATE_HZ, STEPS_PER_PERIOD
 from adroit_sim_node import scenes
-from adroit_sim_node.driver import DriverConfig
-from adroit_sim_node.model import CONTROL_PERIOD_S, PALM_BODY, PHYSICS_STEPS_PER_CONTROL
+from adroit_sim_node.model import PALM_BODY
+from adroit_sim_node.mujoco_driver import MujocoDriver
+from adroit_sim_node.settings import SimSettings, open_driver
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -32,10 +35,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 class _Camera:
     """A renderer looking at the palm of a driver's model."""
 
-    def __init__(self, driver, width: int, height: int):
-        import mujoco
-
-        self._mujoco = mujoco
+    def __init__(self, driver: MujocoDriver, width: int, height: int):
         self.driver = driver
         self.renderer = mujoco.Renderer(driver.hand.model, height, width)
         self.camera = mujoco.MjvCamera()
@@ -44,24 +44,20 @@ class _Camera:
     def frame(self) -> np.ndarray:
         """(height, width, 3) uint8 image of the current state."""
         m, d = self.driver.hand.model, self.driver.data
-        self._mujoco.mj_forward(m, d)
-        self.camera.lookat[:] = d.xpos[self._mujoco.mj_name2id(m, self._mujoco.mjtObj.mjOBJ_BODY, PALM_BODY)]
+        mujoco.mj_forward(m, d)
+        self.camera.lookat[:] = d.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PALM_BODY)]
         self.renderer.update_scene(d, self.camera)
         return self.renderer.render()
 
 
-def _driver(scene: str, gravity: str):
-    from adroit_sim_node.mujoco_driver import MujocoDriver
-
-    driver = MujocoDriver()
-    driver.configure(DriverConfig(scene=scenes.scene_config(scene, gravity)))
-    driver.activate()
-    return driver
+def _driver(scene: str, gravity: str) -> MujocoDriver:
+    """An active MuJoCo driver of the scene, every other setting at its default."""
+    return open_driver(SimSettings(driver="mujoco", scene=scene, gravity=gravity))
 
 
 def write_video(frames: list[np.ndarray], out: Path, fps: float) -> Path:
     """Write frames to `out` (.mp4 via ffmpeg, .gif via pillow)."""
-    import imageio.v2 as imageio
+    import imageio.v2 as imageio  # video writing only: the simulation needs no imageio
 
     out = Path(out)
     if out.suffix.lower() not in (".mp4", ".gif"):
@@ -75,7 +71,7 @@ def write_video(frames: list[np.ndarray], out: Path, fps: float) -> Path:
 
 
 def render_states(states: np.ndarray, layout: StateLayout, scene: str, out: Path,
-                  gravity: str = scenes.GRAVITY_AGAINST, fps: float = 1.0 / CONTROL_PERIOD_S,
+                  gravity: str = scenes.GRAVITY_AGAINST, fps: float = CONTROL_RATE_HZ,
                   width: int = 320, height: int = 240) -> Path:
     """Render recorded states (T, layout.dim) of `scene`; returns the written file."""
     states = np.asarray(states, dtype=np.float64)
@@ -106,10 +102,10 @@ def render_live(scene: str, out: Path, seconds: float = 2.0, policy: str = "zero
     cam = _Camera(driver, width, height)
     frames = [cam.frame()]
     for _ in range(round(seconds / CONTROL_PERIOD_S)):
-        driver.write(rng.uniform(-1, 1, 40) if policy == "random" else np.zeros(40))
-        driver.step(PHYSICS_STEPS_PER_CONTROL)
+        driver.write(rng.uniform(-1, 1, N_CYLINDERS) if policy == "random" else np.zeros(N_CYLINDERS))
+        driver.step(STEPS_PER_PERIOD)
         frames.append(cam.frame())
-    return write_video(frames, out, 1.0 / CONTROL_PERIOD_S)
+    return write_video(frames, out, CONTROL_RATE_HZ)
 
 
 def load_states(path: Path) -> np.ndarray:
@@ -122,8 +118,8 @@ def load_states(path: Path) -> np.ndarray:
     return data
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m adroit_sim_node.render", description=__doc__.split("\n")[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``adroit render`` arguments."""
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--states", type=Path, help="recorded states (.npy (T, dim) or .npz with 'states')")
     source.add_argument("--live", action="store_true", help="run and render a live episode")
@@ -132,19 +128,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="output .mp4 or .gif")
     parser.add_argument("--seconds", type=float, default=2.0, help="live episode length, s")
     parser.add_argument("--policy", choices=("zero", "random"), default="zero", help="live valve commands")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--size", type=int, nargs=2, default=(320, 240), metavar=("W", "H"))
-    args = parser.parse_args(argv)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the live random valve commands")
+    parser.add_argument("--size", type=int, nargs=2, default=(320, 240), metavar=("W", "H"),
+                        help="frame width and height, pixels")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``adroit render``: write the video and print its path; raises ValueError for a bad argument."""
+    width, height = args.size
+    if width < 1 or height < 1:
+        raise ValueError(f"--size: expected positive width and height, got {width} {height}")
     if args.live:
-        out = render_live(args.scene, args.out, args.seconds, args.policy, args.seed, args.gravity, *args.size)
+        out = render_live(args.scene, args.out, args.seconds, args.policy, args.seed, args.gravity, width, height)
     else:
         states = load_states(args.states)
         layout = HAND_OBJECT if states.shape[-1] == HAND_OBJECT.dim else HAND
-        out = render_states(states, layout, args.scene, args.out, args.gravity, width=args.size[0],
-                            height=args.size[1])
+        out = render_states(states, layout, args.scene, args.out, args.gravity, width=width, height=height)
     print(out)
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

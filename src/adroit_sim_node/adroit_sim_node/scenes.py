@@ -1,4 +1,4 @@
-"""Scenes and initial states of the simulated hand (DESIGN.md section 5), as plain data.
+"""Scenes and initial states of the simulated hand (docs/sim.md), as plain data.
 
 No MuJoCo here: the mock driver uses the same scenes. `model.build_model` turns a
 `SceneConfig` into MuJoCo geometry.
@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adroit_msgs_py.geometry import quat_mul
 from adroit_msgs_py.layout import COUPLED_JOINTS, JOINT_LIMITS, JOINT_NAMES
 
 POSITIONING = "positioning"
@@ -46,20 +47,13 @@ DIP_PIP_RATIO = 0.00805 / 0.00705
 
 OBJECT_POSITION_RANGE_M = 0.05
 """Range used by `noise_fraction` for the tube's x/y position (m)."""
-OBJECT_YAW_RANGE_RAD = math.pi
-"""Range used by `noise_fraction` for the tube's yaw (rad)."""
+OBJECT_HEADING_RANGE_RAD = math.pi
+"""Range used by `noise_fraction` for the tube's heading (rad)."""
 
 
-def _quat_mul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]:
-    """Hamilton product of two (w, x, y, z) quaternions."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
+def _product(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]:
+    """The Hamilton product of two (w, x, y, z) quaternions, as a tuple of floats (scene data)."""
+    return tuple(float(v) for v in quat_mul(a, b))
 
 
 def _rot_x(angle_rad: float) -> tuple[float, ...]:
@@ -68,7 +62,7 @@ def _rot_x(angle_rad: float) -> tuple[float, ...]:
 
 def _rotate(quat: tuple[float, ...], vec: tuple[float, float, float]) -> tuple[float, float, float]:
     """`vec` rotated by the unit quaternion `quat` (w, x, y, z)."""
-    w, *axis = _quat_mul(_quat_mul(quat, (0.0, *vec)), (quat[0], -quat[1], -quat[2], -quat[3]))
+    w, *axis = _product(_product(quat, (0.0, *vec)), (quat[0], -quat[1], -quat[2], -quat[3]))
     return tuple(float(v) for v in axis)
 
 
@@ -76,9 +70,9 @@ _ROT_Z_180 = (0.0, 0.0, 0.0, 1.0)
 # Fingers horizontal along +y, palm up: rotate the hand's +z onto world +y.
 PALM_UP = _rot_x(-math.pi / 2)
 # The same, turned over about the hand's axis: palm down.
-PALM_DOWN = _quat_mul(PALM_UP, _ROT_Z_180)
+PALM_DOWN = _product(PALM_UP, _ROT_Z_180)
 # Pickup: fingers 30 degrees below the horizontal (+y, down), palm facing the table.
-PICKUP_MOUNT = _quat_mul(_rot_x(-2 * math.pi / 3), _ROT_Z_180)
+PICKUP_MOUNT = _product(_rot_x(-2 * math.pi / 3), _ROT_Z_180)
 
 
 def _pose(**angles: float) -> dict[str, float]:
@@ -137,7 +131,7 @@ class SceneConfig:
         mount_pos: (3,) wrist joint position in the world, m.
         mount_quat: (4,) hand orientation in the world, w-x-y-z.
         has_object: whether the tube is in the scene.
-        object_pos: (3,) the tube's initial centre, m (world).
+        object_pos: (3,) the tube's initial center, m (world).
         object_on_hand: whether the tube starts resting on the hand (its weight is then
             included in the gravity-balanced pre-tension).
         has_table: whether a table plane is at `TABLE_HEIGHT_M` (hand-table contact disabled).
@@ -200,6 +194,18 @@ def scene_config(name: str, gravity: str = GRAVITY_AGAINST) -> SceneConfig:
     return SceneConfig(name, gravity, (0.0, 0.0, 0.15), PICKUP_MOUNT, True, obj, False, True, "zero")
 
 
+def hand_pose(**angles: float) -> np.ndarray:
+    """(24,) joint angles in `JOINT_NAMES` order, rad: the named ones set, the rest 0, each
+    DIP following its PIP through the coupling (`DIP_PIP_RATIO`), clipped to the limits."""
+    q = np.zeros(len(JOINT_NAMES))
+    for name, value in angles.items():
+        q[JOINT_NAMES.index(name)] = value
+    for dip, pip in COUPLED_JOINTS.items():
+        q[JOINT_NAMES.index(dip)] = DIP_PIP_RATIO * q[JOINT_NAMES.index(pip)]
+    lo, hi = np.array([JOINT_LIMITS[j] for j in JOINT_NAMES]).T
+    return np.clip(q, lo, hi)
+
+
 def pose_vector(pose_name: str) -> np.ndarray:
     """(24,) joint angles of a named pose in `JOINT_NAMES` order, rad.
 
@@ -220,10 +226,10 @@ class InitialState:
 
     Attributes:
         hand_pose: a name in `HAND_POSES`, or "" for the scene's default.
-        object_yaw_rad: the tube's yaw about world z (rad); 0 = along world x.
+        heading_rad: the tube's heading, its yaw about world z (rad); 0 = along world x.
         noise_fraction: uniform noise of +-fraction of each state variable's range
             (joints: their limits; pressures: [0, supply]; tube: `OBJECT_POSITION_RANGE_M`
-            in x/y and `OBJECT_YAW_RANGE_RAD`); velocities start at zero.
+            in x/y and `OBJECT_HEADING_RANGE_RAD`); velocities start at zero.
         seed: seed of the initial-state noise and the sensor noise.
         draw: index of this reset among those with the same parameters; the noise
             comes from SeedSequence((seed, draw)), so repeated resets differ but a
@@ -231,7 +237,7 @@ class InitialState:
     """
 
     hand_pose: str = ""
-    object_yaw_rad: float = 0.0
+    heading_rad: float = 0.0
     noise_fraction: float = 0.0
     seed: int = 0
     draw: int = 0
@@ -240,8 +246,8 @@ class InitialState:
         if self.hand_pose and self.hand_pose not in HAND_POSES:
             raise ValueError(f"hand_pose: unknown pose {self.hand_pose!r}; expected one of "
                              f"{sorted(HAND_POSES)}")
-        if not (math.isfinite(self.object_yaw_rad) and abs(self.object_yaw_rad) <= math.pi):
-            raise ValueError(f"object_yaw_rad: expected a value in [-pi, pi], got {self.object_yaw_rad}")
+        if not (math.isfinite(self.heading_rad) and abs(self.heading_rad) <= math.pi):
+            raise ValueError(f"heading_rad: expected a value in [-pi, pi], got {self.heading_rad}")
         if not 0.0 <= self.noise_fraction <= 0.5:
             raise ValueError(f"noise_fraction: expected [0, 0.5], got {self.noise_fraction}")
         if self.seed < 0 or self.draw < 0:
@@ -276,11 +282,12 @@ def initial_joints(initial: InitialState, scene: SceneConfig, rng: np.random.Gen
 
 def initial_object_pose(initial: InitialState, scene: SceneConfig,
                         rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """The tube's initial (position (3,) m, quaternion (4,) w-x-y-z): yaw about world z plus noise."""
+    """The tube's initial (position (3,) m, quaternion (4,) w-x-y-z): its heading (yaw about world z)
+    plus noise."""
     f = initial.noise_fraction
     pos = np.array(scene.object_pos, dtype=np.float64)
     pos[:2] += f * OBJECT_POSITION_RANGE_M * rng.uniform(-1.0, 1.0, 2)
-    yaw = initial.object_yaw_rad + f * OBJECT_YAW_RANGE_RAD * rng.uniform(-1.0, 1.0)
+    yaw = initial.heading_rad + f * OBJECT_HEADING_RANGE_RAD * rng.uniform(-1.0, 1.0)
     quat = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
     return pos, quat
 

@@ -1,8 +1,8 @@
-"""The sim node: publishes a `HandDriver` as ADROIT hardware (DESIGN.md sections 3 and 4).
+"""The sim node: publishes a `HandDriver` as ADROIT hardware (docs/sim.md, docs/architecture.md).
 
-Only wiring: parameters (`node_params`), the driver (`driver.create_driver`),
-publishers of the sensor topics, /clock and /diagnostics, the valve-command
-subscription, the reset service and, in realtime, the pacing timer.
+Only wiring: parameters (`node_params`, onto `settings.SimSettings`), the driver
+(`settings.open_driver`), publishers of the sensor topics, /clock and /diagnostics,
+the valve-command subscription, the reset service and, in realtime, the pacing timer.
 
 * lockstep: ``reset`` publishes frame 0 (every sensor topic with one stamp, and
   /clock) before it answers. A reliable volatile writer drops what it publishes
@@ -13,7 +13,7 @@ subscription, the reset service and, in realtime, the pacing timer.
   readers are discovered one after another); a controller started just
   before the first reset then gets that frame. The response names any topic still
   unmatched; each accepted valve command advances exactly
-  `PHYSICS_STEPS_PER_CONTROL` physics steps and publishes the next frame. Sim time
+  `STEPS_PER_PERIOD` physics steps and publishes the next frame. Sim time
   never goes backwards: a reset takes one control period, so every stamp is unique;
   the reset response's message is JSON with frame 0's ``stamp_ns``.
 * realtime: a timer at ``publish_rate`` steps the physics to the wall clock,
@@ -36,31 +36,31 @@ from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-
-from adroit_msgs_py.node_main import run_node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray
-from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from adroit_msgs_py import names, qos, sensors
 from adroit_msgs_py.layout import N_CYLINDERS
+from adroit_msgs_py.node_main import run_node
 from adroit_msgs_py.stamps import to_time_msg
+from adroit_msgs_py.timing import STEPS_PER_PERIOD
 from adroit_sim_node.driver import (
     ConfigurationError,
     HandDriver,
     HandReading,
     SimulationUnstable,
     UnsupportedOperation,
-    create_driver,
+    resolve_driver,
 )
-from adroit_sim_node.model import PHYSICS_STEPS_PER_CONTROL
 from adroit_sim_node.node_params import SimParameters
+from adroit_sim_node.settings import open_driver
 
-NODE_NAME = getattr(names, "SIM_NODE", "sim")
+NODE_NAME = names.SIM_NODE
 MAX_CATCH_UP_S = 0.1
 """Realtime: most physics time stepped in one timer tick; beyond it the sim slips (counted)."""
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -112,12 +112,12 @@ class SimNode(Node):
 
     # -- set-up ----------------------------------------------------------------
     def _start_driver(self) -> HandDriver:
-        driver = create_driver(self.params.value(names.PARAM_DRIVER))
-        driver.configure(self.params.config())
-        if self.lockstep and not (driver.supports_step and driver.supports_reset):
+        settings = self.params.settings()
+        kind = resolve_driver(settings.driver)
+        if self.lockstep and not (kind.supports_step and kind.supports_reset):
             raise ConfigurationError(f"timing lockstep needs a driver that can step and reset; "
-                                     f"{driver.name!r} cannot")
-        driver.activate()
+                                     f"{kind.name!r} cannot")
+        driver = open_driver(settings)
         if driver.supports_reset:
             driver.reset(self._next_initial())
         return driver
@@ -127,7 +127,7 @@ class SimNode(Node):
         self._pub_joints = self.create_publisher(JointState, names.JOINT_STATES, sensor_qos)
         self._pub_cylinders = self.create_publisher(JointState, names.CYLINDER_STATES, sensor_qos)
         self._pub_tactile = self.create_publisher(JointState, names.TACTILE_STATES, sensor_qos)
-        self._has_object = self.params.config().scene.has_object
+        self._has_object = self.params.settings().driver_config().scene.has_object
         if self._has_object:
             self._pub_markers = self.create_publisher(PoseArray, names.MOCAP_MARKERS, sensor_qos)
             self._pub_pose = self.create_publisher(PoseStamped, names.MOCAP_OBJECT_POSE, sensor_qos)
@@ -148,7 +148,7 @@ class SimNode(Node):
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
     def _next_initial(self):
-        initial = self.params.initial(self._draw)
+        initial = self.params.settings().initial_state(self._draw)
         self._draw += 1
         return initial
 
@@ -159,7 +159,7 @@ class SimNode(Node):
             self.params.initial_changed = False
         with self._lock:
             try:
-                self.driver.update(self.params.config())
+                self.driver.update(self.params.settings().driver_config())
             except UnsupportedOperation as exc:
                 self.get_logger().warning(f"parameter change not applied: {exc}")
 
@@ -180,7 +180,7 @@ class SimNode(Node):
                 self.get_logger().warning(f"clipped {clipped} valve commands to [-1, 1]",
                                           throttle_duration_sec=1.0)
             if self.lockstep:
-                self._advance(PHYSICS_STEPS_PER_CONTROL)
+                self._advance(STEPS_PER_PERIOD)
                 self._publish_frame(self.driver.read())
             else:
                 self._last_command = time.monotonic()

@@ -5,7 +5,7 @@ values with a message naming the field. `load_config` reads a YAML mapping whose
 top-level keys are the sections of `LearnerConfig`; an unknown key anywhere is an
 error naming the key and its section, so a misspelt hyperparameter never passes
 silently. Omitted keys take the defaults below (the reasons are in
-docs/learner_algorithm.md).
+docs/learner.md).
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
 
 PRIOR_KINDS = ("gmm", "gaussian", "none")
 
@@ -61,7 +63,7 @@ class PriorConfig:
         em_iterations: EM iterations per refit (warm-started from the last fit).
         strength_m: NIW mean pseudo-count m.
         strength_n0: NIW covariance pseudo-count n0 (Phi = n0 * prior covariance).
-        seed: seed of the mixture's first initialisation.
+        seed: seed of the mixture's first initialization.
     """
 
     kind: str = "gmm"
@@ -120,7 +122,7 @@ class TrajOptConfig:
             (1 + kl_tolerance) epsilon: "keep" (the default) keeps the previous controller
             (``kept_previous``), so no update leaves its trust region; "nearest" returns the
             one nearest the budget whatever its KL (the default before; measured against
-            each other in docs/learner_algorithm.md).
+            each other in docs/learner.md).
     """
 
     kl_step: float = 0.5
@@ -206,7 +208,7 @@ class LearnerConfig:
     traj_opt: TrajOptConfig = field(default_factory=TrajOptConfig)
     step_size: StepSizeConfig = field(default_factory=StepSizeConfig)
     init_policy: InitPolicyConfig = field(default_factory=InitPolicyConfig)
-    dt: float = 0.05
+    dt: float = CONTROL_PERIOD_S
     min_valid_samples: int = 2
 
     def __post_init__(self) -> None:

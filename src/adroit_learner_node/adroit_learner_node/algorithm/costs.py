@@ -181,7 +181,7 @@ class CostFunction:
         parts = [t.expand(states, actions) for t in self.terms]
         value, lx, lu = (sum(getattr(p, f) for p in parts) for f in ("value", "lx", "lu"))
         lxx, luu = sum(p.lxx for p in parts), sum(p.luu for p in parts)
-        T, dx = actions.shape[1], states.shape[2]
+        T = actions.shape[1]
         H = _block_hessian(lxx[:T], luu)
         z = np.concatenate([states[:, :T], actions], axis=2)
         g = np.concatenate([lx[:, :T], lu], axis=2)

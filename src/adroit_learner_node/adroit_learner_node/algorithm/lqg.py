@@ -210,7 +210,7 @@ def model_spread(marg: Marginals, states: np.ndarray, var_floor: float) -> float
     the (ML) covariance of the (N, T+1, dx) `states` that controller produced. About 1 for a
     fit that reproduces its samples' spread; a fit that is unstable in closed loop (while the
     system is not) is orders of magnitude above it, and the KL it measures is inflated as
-    much (docs/learner_algorithm.md).
+    much (docs/learner.md).
     """
     T, dx = marg.mu.shape[0], np.asarray(states).shape[2]
     predicted = np.trace(marg.sigma[:, :dx, :dx], axis1=1, axis2=2)

@@ -10,7 +10,7 @@ expected costs of the quadratic cost models under linear-Gaussian dynamics
     predicted = J(p_{k-1}; D_{k-1}, c_{k-1}) - J(p_k; D_{k-1}, c_{k-1})
     actual    = J(p_{k-1}; D_{k-1}, c_{k-1}) - J(p_k; D_k, c_k).
 
-Modelling the improvement as I(KL) = a KL + b KL^2 with a = predicted / KL and
+Modeling the improvement as I(KL) = a KL + b KL^2 with a = predicted / KL and
 b = (actual - predicted) / KL^2 and maximising over KL gives the new budget
 KL* = KL predicted / (2 (predicted - actual)), so
 

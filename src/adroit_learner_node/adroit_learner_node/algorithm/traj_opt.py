@@ -54,7 +54,7 @@ nearest the budget instead, whatever its KL. Such searches happen when the fitte
 dynamics are unstable in closed loop under the previous controller: the predicted
 state covariance then grows by orders of magnitude over the horizon, every KL is
 inflated by it, and even eta = max_eta leaves the KL far over the budget (measured on
-the pickup's local policies: up to 1450 against 1.2; docs/learner_algorithm.md).
+the pickup's local policies: up to 1450 against 1.2; docs/learner.md).
 """
 
 from __future__ import annotations

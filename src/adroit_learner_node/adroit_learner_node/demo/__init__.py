@@ -1,25 +1,14 @@
-"""Demonstrations as rosbag2 MCAP recordings: the recorder (`bag`) and the loader (`loader`).
+"""Demonstrations: the scripted operator, rosbag2 MCAP recordings of demonstrations, and loading them.
 
-`adroit demo record` (`bag.run_record`) records a running graph's glove,
-joint, cylinder, tactile, mocap and valve-command topics; `load_demonstration`
-turns such a file into states, controls and the hand-pose trajectory on the
-controller's 20 Hz grid. The file format is described in docs/demo_recording.md.
+* `trajectory.DemoTrajectory`: the one demonstration type, on the controller's grid.
+* `record` (`adroit demo record`): `bag` records a running graph's glove, joint,
+  cylinder, tactile, mocap and valve-command topics (`topics`) into a rosbag2 MCAP
+  file; `record_scripted` brings up the pickup graph with the scripted operator
+  (`operator`, as a node `operator_node`) and records one demonstration.
+* `loader.load_demonstration` turns such a file (`recording`: reading and validating
+  it) into states, controls and the hand-pose trajectory on the controller's grid
+  (`resample`); `replay.load_demo` as the learner uses it. The file format is
+  described in docs/demonstrations.md.
+
+The package imports nothing itself: import the module you need.
 """
-
-from adroit_learner_node.demo.loader import (
-    Demonstration,
-    Recording,
-    RecordingError,
-    TopicRecord,
-    load_demonstration,
-    load_recording,
-)
-
-__all__ = [
-    "Demonstration",
-    "Recording",
-    "RecordingError",
-    "TopicRecord",
-    "load_demonstration",
-    "load_recording",
-]

@@ -1,4 +1,4 @@
-"""`adroit demo record`: record a running graph's demonstration topics into a rosbag2 MCAP file.
+"""Recording a running graph's demonstration topics into a rosbag2 MCAP file (`adroit demo record`).
 
 The recorder is a plain rclpy node. Like ``ros2 bag record`` it waits for each
 topic's publishers to appear, subscribes with a QoS their offers accept
@@ -6,7 +6,7 @@ topic's publishers to appear, subscribes with a QoS their offers accept
 profiles and type hash with the topic. Subscriptions are raw: the serialized
 CDR bytes from DDS go into the file unchanged.
 
-File format (see docs/demo_recording.md): MCAP, profile ``ros2``; one schema
+File format (see docs/demonstrations.md): MCAP, profile ``ros2``; one schema
 per type, encoding ``ros2msg`` with the full concatenated ``.msg`` definition
 (`msgdef`); one channel per topic, message encoding ``cdr``, channel metadata
 ``offered_qos_profiles`` and ``topic_type_hash``; per message
@@ -16,18 +16,18 @@ the publisher's sequence number; chunked (zstd), written as chunks fill and
 flushed every second; on close a ``rosbag2`` Metadata record
 (`rosbag2_meta`), then the summary (schemas, channels, statistics, indexes)
 and the footer. Ctrl-C (SIGINT), SIGTERM and ``--duration`` all end in that
-close, so the file is always finished.
+close, so the file is always finished. `record_attached` is the attach mode of
+`adroit demo record` (`demo.record`).
 """
 
 from __future__ import annotations
 
-import argparse
 import signal
 import struct
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import mcap
@@ -39,7 +39,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
-from adroit_msgs_py import names
 from adroit_learner_node.demo import rosbag2_meta as meta
 from adroit_learner_node.demo.msgdef import SCHEMA_ENCODING, full_definition
 from adroit_learner_node.demo.topics import DEMO_TOPICS, NAMESPACE_KEY, DemoTopic, has_header, resolve
@@ -50,9 +49,14 @@ CHUNK_SIZE = 768 * 1024
 RECORD_DEPTH = 1000
 """Subscription queue depth: deep, so a busy recorder does not drop frames."""
 
+RECORDER_NODE = "demo_recorder"
+"""The recorder node's name."""
 DISCOVERY_PERIOD_S = 0.1
+SPIN_TIMEOUT_S = 0.05
+"""Longest wait of one executor spin of the recording loop, s."""
 FLUSH_PERIOD_S = 1.0
-PROGRESS_PERIOD_S = 2.0
+COUNTS_PERIOD_S = 2.0
+"""Seconds between the lines of per-topic message counts while recording."""
 LIBRARY = f"adroit_learner_node demo recorder; mcap-python/{mcap.__version__}"
 _NS_PER_S = 1_000_000_000
 _CDR_LE, _CDR_BE = b"\x00\x01", b"\x00\x00"
@@ -247,79 +251,55 @@ class DemoRecorder:
             self._writer.add_topic(name, topic.type_name)
 
 
-@dataclass
-class Progress:
-    """Prints per-topic message counts every `period_s` seconds.
-
-    Attributes:
-        namespace: stripped from topic names for brevity.
-        period_s: seconds between lines.
-    """
-
-    namespace: str
-    period_s: float = PROGRESS_PERIOD_S
-    _start: float = field(default_factory=time.monotonic)
-    _next: float = 0.0
-
-    def maybe_print(self, counts: Mapping[str, int], waiting: Sequence[str]) -> None:
-        """One line ``topic count | ...`` (``-`` for topics without a publisher yet), if it is time."""
-        now = time.monotonic()
-        if now < self._next:
-            return
-        self._next = now + self.period_s
-        prefix = resolve(self.namespace, "")
-        parts = [f"{t.removeprefix(prefix)} {n}" for t, n in counts.items()]
-        parts += [f"{t.removeprefix(prefix)} -" for t in waiting]
-        print(f"[{now - self._start:6.1f} s] " + " | ".join(parts), flush=True)
+def print_topic_counts(elapsed_s: float, counts: Mapping[str, int], waiting: Sequence[str],
+                       namespace: str) -> None:
+    """One status line of an open-ended recording: ``[  t s] topic count | ...``, topic names
+    relative to `namespace`, ``-`` for topics without a publisher yet."""
+    prefix = resolve(namespace, "")
+    parts = [f"{t.removeprefix(prefix)} {n}" for t, n in counts.items()]
+    parts += [f"{t.removeprefix(prefix)} -" for t in waiting]
+    print(f"[{elapsed_s:6.1f} s] " + " | ".join(parts), flush=True)
 
 
-def add_record_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``adroit demo record`` (attach mode)."""
-    parser.add_argument("--out", required=True, type=Path, help="output bag file (.mcap); must not exist")
-    parser.add_argument("--namespace", default=names.DEFAULT_NAMESPACE,
-                        help="namespace of the ADROIT graph (default %(default)s)")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="stop after this many seconds (default: until Ctrl-C)")
-
-
-def run_record(args: argparse.Namespace) -> int:
-    """Record until Ctrl-C / SIGTERM or ``args.duration`` s; 0 if messages were recorded.
+def record_attached(out: Path, namespace: str, duration: float | None = None) -> int:
+    """Record the graph in `namespace` into `out` until Ctrl-C / SIGTERM or `duration` s;
+    0 if messages were recorded, 1 if none, 2 if `out` cannot be created.
 
     The file is finished (metadata, summary, footer) however the recording ends. This owns
     the rclpy default context (init and shutdown): call it with none active. ROS arguments
-    (``--ros-args ...``) come from ``args.ros_args`` if set, else from ``sys.argv``.
+    (``--ros-args ...``) come from ``sys.argv``.
     """
-    if args.duration is not None and args.duration <= 0:
-        print(f"--duration must be positive, got {args.duration}", file=sys.stderr)
-        return 2
     try:
-        writer = BagWriter(args.out, custom_data={NAMESPACE_KEY: args.namespace})
+        writer = BagWriter(out, custom_data={NAMESPACE_KEY: namespace})
     except OSError as err:
-        print(f"cannot create {args.out}: {err.strerror}", file=sys.stderr)
+        print(f"cannot create {out}: {err.strerror}", file=sys.stderr)
         return 2
     try:
-        _spin_recorder(writer, args.namespace, args.duration, getattr(args, "ros_args", None))
+        _spin_recorder(writer, namespace, duration)
     except KeyboardInterrupt:
         pass
     finally:
-        _close_shielded(writer)
-    return _report(args.out, args.namespace, writer.counts())
+        close_shielded(writer)
+    return report_counts(out, namespace, writer.counts())
 
 
-def _spin_recorder(writer: BagWriter, namespace: str, duration: float | None,
-                   ros_args: list[str] | None) -> None:
-    """Spin a recorder node until Ctrl-C, SIGTERM (rclpy shuts the context down) or `duration` s."""
-    rclpy.init(args=ros_args)
-    node = rclpy.create_node("demo_recorder", namespace=namespace)
+def _spin_recorder(writer: BagWriter, namespace: str, duration: float | None) -> None:
+    """Spin a recorder node until Ctrl-C, SIGTERM (rclpy shuts the context down) or `duration` s;
+    a line of counts (`print_topic_counts`) every `COUNTS_PERIOD_S`."""
+    rclpy.init()
+    node = rclpy.create_node(RECORDER_NODE, namespace=namespace)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     recorder = DemoRecorder(node, writer, namespace)
-    progress = Progress(namespace)
-    deadline = None if duration is None else time.monotonic() + duration
+    start = next_line = time.monotonic()
+    deadline = None if duration is None else start + duration
     try:
         while rclpy.ok() and (deadline is None or time.monotonic() < deadline):
-            executor.spin_once(timeout_sec=0.05)
-            progress.maybe_print(writer.counts(), recorder.waiting_for())
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            now = time.monotonic()
+            if now >= next_line:
+                next_line = now + COUNTS_PERIOD_S
+                print_topic_counts(now - start, writer.counts(), recorder.waiting_for(), namespace)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -329,7 +309,7 @@ def _spin_recorder(writer: BagWriter, namespace: str, duration: float | None,
         rclpy.try_shutdown()
 
 
-def _close_shielded(writer: BagWriter) -> None:
+def close_shielded(writer: BagWriter) -> None:
     """Finish the file with SIGINT/SIGTERM held back, so a second Ctrl-C cannot cut the footer."""
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
@@ -341,7 +321,7 @@ def _close_shielded(writer: BagWriter) -> None:
             pass
 
 
-def _report(out: Path, namespace: str, counts: Mapping[str, int]) -> int:
+def report_counts(out: Path, namespace: str, counts: Mapping[str, int]) -> int:
     """Print what was written; 1 if nothing was."""
     total = sum(counts.values())
     print(f"wrote {out}: {total} messages on {sum(1 for n in counts.values() if n)} topics")
@@ -352,19 +332,3 @@ def _report(out: Path, namespace: str, counts: Mapping[str, int]) -> int:
               f"({namespace})?", file=sys.stderr)
         return 1
     return 0
-
-
-def record_main(argv: Sequence[str] | None = None) -> int:
-    """``adroit demo record --out FILE.mcap [--namespace NS] [--duration S]``."""
-    parser = argparse.ArgumentParser(
-        prog="adroit demo record",
-        description="Record the demonstration topics of a running ADROIT graph into a rosbag2 MCAP file.")
-    add_record_arguments(parser)
-    full = ["adroit-demo-record", *(sys.argv[1:] if argv is None else argv)]
-    args = parser.parse_args(rclpy.utilities.remove_ros_args(full)[1:])
-    args.ros_args = full
-    return run_record(args)
-
-
-if __name__ == "__main__":
-    sys.exit(record_main())

@@ -1,7 +1,7 @@
 """The scripted operator as a ROS node: glove joint angles on ``glove/joint_states``.
 
     ros2 run adroit_learner_node operator --ros-args -r __ns:=/adroit \\
-        -p object_yaw_rad:=0.0 -p timing:=lockstep
+        -p heading_rad:=0.0 -p timing:=lockstep
 
 It plays `ScriptedOperator` (sensor_msgs/JointState, the hand's joint names,
 position only), to be turned into valve commands by the teleop node. The script
@@ -14,7 +14,7 @@ publisher have matched their peers, since a lost frame 0 would stall the graph.
   frame with one glove message stamped with that frame's stamp, which is the one
   message the lockstep teleop node answers that frame with. Once started, the
   next frame is step 0 and the frame stamped t_k is step
-  k = round((t_k - t_0) / 0.05 s), played as `ScriptedOperator.glove_at_step`
+  k = round((t_k - t_0) / CONTROL_PERIOD_S), played as `ScriptedOperator.glove_at_step`
   (k), exactly as the in-process `demonstrate`; before the start every frame
   gets the glove of step 0. If no frame follows for `RESEND_PERIOD_S` (wall),
   the last glove message is sent again, unchanged (stamp included), so a teleop
@@ -32,17 +32,19 @@ import time
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-
-from adroit_msgs_py.node_main import run_node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from adroit_msgs_py import names, qos, sensors
-from adroit_learner_node.demo.operator import CONTROL_PERIOD_S, ScriptedOperator
+from adroit_msgs_py.node_main import run_node
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
+from adroit_learner_node.demo.operator import ScriptedOperator
 
 START_SERVICE = "glove/start"
 """std_srvs/Trigger: start (or restart) the script."""
 OPERATOR_NODE = "scripted_operator"
+PARAM_HEADING = "heading_rad"
+"""The node's parameter: the tube's initial heading as the operator sees it, rad."""
 RESEND_PERIOD_S = 0.5
 """Lockstep: wall time without a new frame after which the last glove message is sent again."""
 PERIOD_NS = round(CONTROL_PERIOD_S * 1e9)
@@ -54,7 +56,7 @@ class OperatorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(OPERATOR_NODE, **kwargs)
-        self.declare_parameter("object_yaw_rad", 0.0, ParameterDescriptor(
+        self.declare_parameter(PARAM_HEADING, 0.0, ParameterDescriptor(
             description="the tube's initial heading as the operator sees it, rad", read_only=True))
         self.declare_parameter(names.PARAM_TIMING, names.TIMING_LOCKSTEP, ParameterDescriptor(
             description="lockstep: one glove message per sim frame, stamped with it; realtime: on wall time",
@@ -63,7 +65,7 @@ class OperatorNode(Node):
             description="realtime glove publishing rate, Hz", read_only=True))
         self.declare_parameter("autostart", False, ParameterDescriptor(
             description="start at the first hand frame instead of on glove/start", read_only=True))
-        self.operator = ScriptedOperator(float(self.get_parameter("object_yaw_rad").value))
+        self.operator = ScriptedOperator(float(self.get_parameter(PARAM_HEADING).value))
         self.lockstep = self.get_parameter(names.PARAM_TIMING).value == names.TIMING_LOCKSTEP
         self._armed = bool(self.get_parameter("autostart").value)
         self._t0: float | None = None  # realtime: monotonic time of the start

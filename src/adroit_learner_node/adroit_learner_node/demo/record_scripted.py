@@ -1,14 +1,15 @@
-"""`adroit demo record --operator scripted --angle DEG --out FILE.mcap`: one demonstration, own graph.
+"""`adroit demo record --operator scripted --heading DEG --out FILE.mcap`: one demonstration, own graph.
 
 Brings up the pickup graph as processes (the sim with the tube at DEG, the
 teleop node, the scripted operator node), records it with the demonstration
 recorder (`demo.bag`) in this process, starts the operator, sets the sim's
 initial-state seed (`INIT_SEED`, so the reset is draw 0 of it), resets the sim,
 and stops after the operator's script (6 s of sim time) plus one frame (in
-lockstep, once the bag holds them); then closes the bag and shuts every node down. The bag's ``custom_data`` holds the
-tube heading, the script's length in steps and the timing, so `replay.load_demo`
-replays it on exactly the recorded initial state and horizon, and the loader
-places the inputs of a lockstep recording by frame (`loader.TIMING_KEY`).
+lockstep, once the bag holds them); then closes the bag and shuts every node down.
+The bag's ``custom_data`` holds the tube heading (`topics.HEADING_KEY`), the
+script's length in steps and the timing, so `replay.load_demo` replays it on
+exactly the recorded initial state and horizon, and the loader places the inputs
+of a lockstep recording by frame (`topics.TIMING_KEY`).
 
 In lockstep the recording is the in-process `operator.demonstrate(DEG, init_seed=INIT_SEED)`
 exactly: the same initial state and sensor-noise stream, each frame answered with
@@ -19,19 +20,40 @@ recording to start at the reset's frame 0, which is checked after the recording.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
-from adroit_msgs_py import names, qos
-from adroit_learner_node.demo.operator import CONTROL_PERIOD_S, ScriptedOperator, pickup_sim_params
-from adroit_learner_node.demo.loader import TIMING_KEY
-from adroit_learner_node.demo.replay import OPERATOR_KEY, STEPS_KEY, YAW_KEY
+import rclpy
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from adroit_msgs_py import names, qos, sensors
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
+from adroit_learner_node.demo import bag
+from adroit_learner_node.demo.operator import ScriptedOperator, pickup_settings
+from adroit_learner_node.demo.operator_node import OPERATOR_NODE, PARAM_HEADING, START_SERVICE
+from adroit_learner_node.demo.recording import load_recording
+from adroit_learner_node.demo.replay import load_demo
+from adroit_learner_node.demo.topics import (
+    DEMO_TOPICS,
+    HEADING_KEY,
+    NAMESPACE_KEY,
+    OPERATOR_KEY,
+    STEPS_KEY,
+    TIMING_KEY,
+    resolve,
+)
 from adroit_learner_node.launcher import Graph, GraphError
 from adroit_learner_node.sample_source import parameter_msgs
+from adroit_learner_node.tasks import pickup
 
 READY_TIMEOUT_S = 60.0
 """How long the graph may take to come up (every recorded topic has a publisher)."""
@@ -39,50 +61,42 @@ STALL_S = 20.0
 """Wall time without a new frame after which the recording is given up (a lost message stalls lockstep)."""
 INIT_SEED = 0
 """The sim's ``initial_state.seed`` for the recorded episode (the in-process default too)."""
+OPERATORS = ("scripted",)
+"""Who can demonstrate in a graph of its own (`adroit demo record --operator`)."""
 
 
-def add_scripted_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--operator", choices=["scripted"], default=None,
-                        help="bring up the pickup graph with this operator and record one demonstration")
-    parser.add_argument("--angle", type=float, default=0.0, help="with --operator: tube heading, deg")
-    parser.add_argument("--timing", choices=list(names.TIMINGS), default=names.TIMING_LOCKSTEP,
-                        help="with --operator: sim timing (default %(default)s)")
+def check_heading_deg(heading_deg: float) -> None:
+    """ValueError unless `heading_deg` is a tube heading in [-180, 180] deg."""
+    if not (math.isfinite(heading_deg) and -180.0 <= heading_deg <= 180.0):
+        raise ValueError(f"--heading: expected a tube heading in [-180, 180] deg, got {heading_deg}")
 
 
-def start_graph(graph: Graph, namespace: str, yaw_rad: float, timing: str) -> None:
-    """Sim (pickup, tube at `yaw_rad`), teleop and scripted operator in `namespace`."""
-    graph.start("adroit_sim_node", "sim", namespace, {names.PARAM_TIMING: timing, **pickup_sim_params(yaw_rad)})
+def start_graph(graph: Graph, namespace: str, heading_rad: float, timing: str) -> None:
+    """Sim (pickup, tube at `heading_rad`), teleop and scripted operator in `namespace`."""
+    sim = replace(pickup_settings(heading_rad), timing=timing)
+    graph.start("adroit_sim_node", "sim", namespace, sim.ros_parameters(changed_only=True))
     graph.start("adroit_policy_node", "teleop", namespace, {names.PARAM_TIMING: timing})
-    graph.start("adroit_learner_node", "operator", namespace, {"object_yaw_rad": yaw_rad, names.PARAM_TIMING: timing})
+    graph.start("adroit_learner_node", "operator", namespace, {PARAM_HEADING: heading_rad, names.PARAM_TIMING: timing})
 
 
-def run_scripted_record(args) -> int:
-    """Record one scripted demonstration; 0 on success."""
-    import rclpy
-
-    from adroit_learner_node.demo import bag
-
-    if args.duration is not None:
-        print("--duration: the scripted operator records its own length; leave it out", file=sys.stderr)
-        return 2
-    if args.out.exists():
-        print(f"{args.out} exists; choose another --out", file=sys.stderr)
-        return 2
-    if not (math.isfinite(args.angle) and -180.0 <= args.angle <= 180.0):
-        print(f"--angle: expected a tube heading in [-180, 180] deg, got {args.angle}", file=sys.stderr)
-        return 2
-    yaw = math.radians(args.angle)
-    steps = ScriptedOperator(yaw).steps
-    custom = {bag.NAMESPACE_KEY: args.namespace, YAW_KEY: repr(yaw), STEPS_KEY: str(steps),
-              OPERATOR_KEY: "scripted", TIMING_KEY: args.timing}
-    writer = bag.BagWriter(args.out, custom_data=custom)
+def record_scripted(out: Path, namespace: str, heading_deg: float, timing: str) -> int:
+    """Record one scripted demonstration of the tube at `heading_deg` into `out` (which must
+    not exist); 0 on success. This owns the rclpy default context: call it with none active."""
+    check_heading_deg(heading_deg)
+    if out.exists():
+        raise ValueError(f"{out} exists; choose another --out")
+    heading = math.radians(heading_deg)
+    steps = ScriptedOperator(heading).steps
+    custom = {NAMESPACE_KEY: namespace, HEADING_KEY: repr(heading), STEPS_KEY: str(steps),
+              OPERATOR_KEY: "scripted", TIMING_KEY: timing}
+    writer = bag.BagWriter(out, custom_data=custom)
     code, frame0_ns = 1, None
     try:
-        with Graph(args.out.parent / f"{args.out.stem}_logs") as graph:
-            start_graph(graph, args.namespace, yaw, args.timing)
+        with Graph(out.parent / f"{out.stem}_logs") as graph:
+            start_graph(graph, namespace, heading, timing)
             rclpy.init()
             try:
-                code, frame0_ns = _record(graph, writer, args.namespace, steps)
+                code, frame0_ns = _record(graph, writer, namespace, steps)
             finally:
                 rclpy.try_shutdown()
     except GraphError as exc:
@@ -90,13 +104,13 @@ def run_scripted_record(args) -> int:
     except KeyboardInterrupt:
         code = 130
     finally:
-        bag._close_shielded(writer)
+        bag.close_shielded(writer)
     if code == 0:
-        code = bag._report(args.out, args.namespace, writer.counts())
-    if code == 0 and args.timing == names.TIMING_LOCKSTEP:
-        code = _check_first_frame(args.out, args.namespace, frame0_ns)
+        code = bag.report_counts(out, namespace, writer.counts())
+    if code == 0 and timing == names.TIMING_LOCKSTEP:
+        code = _check_first_frame(out, namespace, frame0_ns)
     if code == 0:
-        _check_pickup(args.out)
+        _check_pickup(out)
     return code
 
 
@@ -106,11 +120,6 @@ def _check_first_frame(path: Path, namespace: str, frame0_ns: int | None) -> int
     The loader pairs the j-th command with the j-th recorded frame, which holds only if
     the recorder's subscription matched before the reset.
     """
-    from adroit_msgs_py import sensors
-
-    from adroit_learner_node.demo.loader import load_recording
-    from adroit_learner_node.demo.topics import resolve
-
     frames = load_recording(path).topic(resolve(namespace, names.JOINT_STATES)).messages
     first = sensors.JOINTS.from_msg(frames[0]).stamp_ns if frames else None
     if first == frame0_ns:
@@ -122,9 +131,6 @@ def _check_first_frame(path: Path, namespace: str, frame0_ns: int | None) -> int
 
 def _check_pickup(path: Path) -> None:
     """Say whether the recorded demonstration picked the tube up (the success rule)."""
-    from adroit_learner_node import pickup
-    from adroit_learner_node.demo.replay import load_demo
-
     demo = load_demo(path)
     outcome = pickup.evaluate(demo.x, demo.layout)
     verdict = "picked the tube up" if outcome.success else "did NOT pick the tube up (record again)"
@@ -132,19 +138,11 @@ def _check_pickup(path: Path) -> None:
           f"{outcome.end_heights_m[1]:.3f} m, {outcome.align_deg:.0f} deg from x, T = {demo.T}")
 
 
-def _record(graph: Graph, writer, namespace: str, steps: int) -> tuple[int, int | None]:
+def _record(graph: Graph, writer: bag.BagWriter, namespace: str, steps: int) -> tuple[int, int | None]:
     """Wire the recorder, wait for the graph, start the operator, reset, record `steps` periods.
 
     Returns (exit code, frame 0's stamp in ns or None if the reset did not happen).
     """
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import JointState
-    from std_srvs.srv import Trigger
-
-    from adroit_learner_node.demo import bag
-    from adroit_learner_node.demo.operator_node import START_SERVICE
-
     node = rclpy_node(namespace)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -196,9 +194,9 @@ def _record(graph: Graph, writer, namespace: str, steps: int) -> tuple[int, int 
         def finished() -> bool:
             return latest["stamp"] >= end and (not lockstep or _bag_holds(writer, steps + 2))
 
-        progress = _Progress(lambda: latest["stamp"])
-        if not spin_until(lambda: finished() or progress.stalled(), limit) or not finished():
-            where = f"stalled at frame {latest['stamp']} ns" if progress.stalled() else "did not finish in time"
+        stall = StallDetector(lambda: latest["stamp"])
+        if not spin_until(lambda: finished() or stall.stalled(), limit) or not finished():
+            where = f"stalled at frame {latest['stamp']} ns" if stall.stalled() else "did not finish in time"
             print(f"the demonstration {where} (see the node logs); record again", file=sys.stderr)
             return 1, t0
         return 0, t0
@@ -220,10 +218,10 @@ def _start_operator(call_start, spin_until) -> bool:
     return started.success
 
 
-class _Progress:
+class StallDetector:
     """Whether the newest frame stamp (`newest()`) has stood still for `STALL_S` of wall time."""
 
-    def __init__(self, newest):
+    def __init__(self, newest: Callable[[], int]):
         self._newest = newest
         self._seen = newest()
         self._since = time.monotonic()
@@ -235,26 +233,22 @@ class _Progress:
         return now - self._since > STALL_S
 
 
-def _bag_holds(writer, frames: int) -> bool:
+def _bag_holds(writer: bag.BagWriter, frames: int) -> bool:
     """Lockstep: whether the bag holds `frames` messages on every demonstration topic.
 
     The recorder's subscriptions are not ordered against the one that saw the last
     frame, so the stop waits for the bag itself (the loop runs on until the graph stops).
     """
-    from adroit_learner_node.demo.topics import DEMO_TOPICS
-
     counts = writer.counts()
     return len(counts) == len(DEMO_TOPICS) and min(counts.values()) >= frames
 
 
-def _wait_for_listeners(node, spin_until) -> bool:
+def _wait_for_listeners(node: Node, spin_until) -> bool:
     """Wait until the teleop and the operator listen to the hand and the teleop to the glove.
 
     Frame 0 must reach both, and the operator's glove message for it the teleop (under
     load discovery lags); then the subscriptions get a second to match.
     """
-    from adroit_learner_node.demo.operator_node import OPERATOR_NODE
-
     wanted = {names.JOINT_STATES: {names.TELEOP_NODE, OPERATOR_NODE}, names.GLOVE_JOINT_STATES: {names.TELEOP_NODE}}
 
     def missing() -> dict[str, list[str]]:
@@ -268,14 +262,12 @@ def _wait_for_listeners(node, spin_until) -> bool:
     return True
 
 
-def _subscriber_names(node, topic: str) -> set[str]:
+def _subscriber_names(node: Node, topic: str) -> set[str]:
     """Names of the nodes subscribed to `topic` (resolved in `node`'s namespace)."""
     resolved = node.resolve_topic_name(topic)
     return {info.node_name for info in node.get_subscriptions_info_by_topic(resolved)}
 
 
-def rclpy_node(namespace: str):
-    """The recorder's node (the rclpy default context must be initialised)."""
-    import rclpy
-
-    return rclpy.create_node("demo_recorder", namespace=namespace)
+def rclpy_node(namespace: str) -> Node:
+    """The recorder's node (the rclpy default context must be initialized)."""
+    return rclpy.create_node(bag.RECORDER_NODE, namespace=namespace)

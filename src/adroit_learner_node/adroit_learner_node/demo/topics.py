@@ -1,9 +1,15 @@
-"""The topics of a demonstration recording and how each is decoded and validated.
+"""The topics of a demonstration recording, how each is decoded and validated, and the
+``custom_data`` keys the recording carries.
 
 A demonstration is the operator's input (the glove), what the hand did (joint,
 cylinder, tactile and motion-capture streams of the hand driver) and the valve
 commands that drove it. Names are the contract's relative names
 (`adroit_msgs_py.names`), resolved in a namespace (default ``/adroit``).
+
+The rosbag2 ``custom_data`` of a recording (free strings, part of the file format):
+`NAMESPACE_KEY` (every recording), and from `adroit demo record --operator`
+`TIMING_KEY`, `HEADING_KEY`, `STEPS_KEY` and `OPERATOR_KEY`. Files written before the
+heading had its one name store it under `LEGACY_HEADING_KEY`; readers accept both.
 """
 
 from __future__ import annotations
@@ -19,6 +25,17 @@ from adroit_msgs_py import names, sensors
 
 NAMESPACE_KEY = "adroit/namespace"
 """rosbag2 ``custom_data`` key under which the recorder stores the graph's namespace."""
+TIMING_KEY = "adroit/timing"
+"""rosbag2 ``custom_data`` key: the recorded graph's timing, ``lockstep`` or ``realtime``
+(how the loader places the inputs, `demo.resample`)."""
+HEADING_KEY = "adroit/heading_rad"
+"""rosbag2 ``custom_data`` key: the tube's initial heading (rad) the scene was reset to."""
+LEGACY_HEADING_KEY = "adroit/object_yaw_rad"
+"""`HEADING_KEY` as recordings made before its rename spell it (read, never written)."""
+STEPS_KEY = "adroit/demo_steps"
+"""rosbag2 ``custom_data`` key: the demonstration's length T in control periods (the recording may run on)."""
+OPERATOR_KEY = "adroit/operator"
+"""rosbag2 ``custom_data`` key: who demonstrated (e.g. ``scripted``)."""
 
 
 @dataclass(frozen=True)

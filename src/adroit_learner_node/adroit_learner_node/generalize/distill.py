@@ -22,17 +22,17 @@ their data, not only their values on it: plain regression on the visited
 states fits the values (validation MSE ~1e-4) and leaves the slopes free, and
 in closed loop the slopes are what keep the hand on the trajectory. The mean
 rather than the executed action: the samples are taken with the controllers'
-exploration noise, so they cover a neighbourhood of each trajectory, and the
+exploration noise, so they cover a neighborhood of each trajectory, and the
 mean action there is the controller's feedback correction back toward its
 trajectory; the executed action would teach the network the noise as well. The
 clip is the one the controller applies before the valves.
 
-Training: inputs normalised by the training split's mean and standard
+Training: inputs normalized by the training split's mean and standard
 deviation (stored with the weights in the exported `NeuralNetworkPolicy`);
 mean-squared error, Adam; a held-out validation split of whole trajectories
 (adjacent steps of one trajectory are near copies, so a split by step would
 leak); early stopping on the validation loss, keeping the best epoch's weights.
-Deterministic for a seed: the split, the initialisation and the batch order come
+Deterministic for a seed: the split, the initialization and the batch order come
 from the seed, torch runs single-threaded with deterministic algorithms.
 """
 
@@ -71,8 +71,8 @@ class DistillConfig:
         learning_rate: Adam step size.
         weight_decay: L2 penalty of Adam.
         val_fraction: share of the trajectories held out for validation.
-        seed: seed of the split, the initialisation, the batch order and the augmentation.
-        augment: perturbed copies of every step labelled by its local controller (0 = none,
+        seed: seed of the split, the initialization, the batch order and the augmentation.
+        augment: perturbed copies of every step labeled by its local controller (0 = none,
             the paper's plain regression; see the module docstring).
         augment_scale: their perturbation, times the spread of the local policy's samples.
     """
@@ -125,7 +125,7 @@ class Dataset:
 
 @dataclass(frozen=True)
 class TrainReport:
-    """What training did: per-epoch losses (normalised-input MSE in valve units^2) and the kept epoch."""
+    """What training did: per-epoch losses (normalized-input MSE in valve units^2) and the kept epoch."""
 
     train_loss: tuple[float, ...]
     val_loss: tuple[float, ...]
@@ -228,7 +228,7 @@ def split_groups(groups: np.ndarray, val_fraction: float, seed: int) -> tuple[np
     return ~val, val
 
 
-def normalisation(inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def normalization(inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(mean (n_in,), std (n_in,)) of training inputs; near-constant features get std 1."""
     mean = inputs.mean(axis=0)
     std = inputs.std(axis=0)
@@ -274,7 +274,7 @@ def _epoch(module: nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: to
 def train(data: Dataset, config: DistillConfig) -> tuple[nn.Sequential, np.ndarray, np.ndarray, TrainReport]:
     """Fit an MLP to `data`; returns (float64 module with the best weights, input mean, input std, report)."""
     train_mask, val_mask = split_groups(data.groups, config.val_fraction, config.seed)
-    mean, std = normalisation(data.inputs[train_mask])
+    mean, std = normalization(data.inputs[train_mask])
     z = torch.from_numpy(((data.inputs - mean) / std).astype(np.float32))
     y = torch.from_numpy(data.targets.astype(np.float32))
     xt, yt, xv, yv = z[train_mask], y[train_mask], z[val_mask], y[val_mask]
@@ -309,7 +309,7 @@ def ensemble(members: Sequence[NeuralNetworkPolicy]) -> NeuralNetworkPolicy:
     """One MLP whose output is the mean of the members' outputs (same depth, inputs and selector).
 
     The members become parallel blocks: the first layers are stacked (each folded onto the
-    first member's input normalisation), the hidden layers are block-diagonal and the last
+    first member's input normalization), the hidden layers are block-diagonal and the last
     layers sit side by side, scaled by 1/K. ReLU acts element-wise, so every block computes
     its member exactly, and the payload stays a plain `NeuralNetworkPolicy` that any
     controller runs.

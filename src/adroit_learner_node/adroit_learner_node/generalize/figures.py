@@ -30,7 +30,7 @@ def rate(rows: Sequence[dict]) -> float:
 def held_rate(rows: Sequence[dict]) -> float:
     """Fraction of trial rows whose tube ends lifted and held, at any angle (the paper's "lifted",
     section 7.1: "in complete control of the hand ... all points above the ground by a certain
-    height"); the success rule, as the paper's for its generalisation figures (section 8.1), also
+    height"); the success rule, as the paper's for its generalization figures (section 8.1), also
     wants it along x (0 for none)."""
     return float(np.mean([bool(r["lifted"]) and bool(r["stationary"]) for r in rows])) if rows else 0.0
 

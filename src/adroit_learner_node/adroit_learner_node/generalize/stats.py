@@ -1,7 +1,7 @@
 """How sure the study's success rates are: intervals and paired comparisons.
 
 A success rate over 100 trials moves by several points from one study seed to
-the next (docs/generalize.md), so the report gives each rate on random
+the next, so the report gives each rate on random
 orientations a 95 % Wilson score interval, and compares policies where the
 issue's targets compare them ("clearly below", "well below") on the trials
 they share: every policy on random orientations plays the same headings with
@@ -12,11 +12,11 @@ trials.
 
 Over several studies (``adroit generalize --seed S``) the same figures pool their trials:
 
-    python -m adroit_learner_node.generalize.stats runs/generalize runs/seed1 runs/seed2
-    python -m adroit_learner_node.generalize.stats ... --parts 2 --figure pooled.png
+    adroit stats runs/generalize runs/seed1 runs/seed2
+    adroit stats ... --parts 2 --figure pooled.png
 
 and say where each policy fails: its failures in each condition's cell (the headings nearest
-that condition, the ones nearest neighbour gives its local policy), or in each of ``--parts``
+that condition, the ones nearest neighbor gives its local policy), or in each of ``--parts``
 equal parts of every cell, and, with ``--figure``, the pooled success maps.
 """
 
@@ -30,8 +30,21 @@ from typing import Sequence
 
 from scipy import stats
 
+from adroit_learner_node.generalize.figures import plot_map_grid, rate
+from adroit_learner_node.generalize.plan import condition_angles, read_jsonl
+
 LEVEL = 0.05
 """Significance level of a paired comparison's verdict (and 1 - the intervals' confidence)."""
+
+
+COMPARISONS = (("nearest_neighbor", "best_local", "a single local policy against the switch over all of them "
+                "(target: well below)"),
+               ("nn_blind_touch", "nn_small", "the paper's 6x150 against its 4x80, the same inputs (target: the small "
+                "one clearly below)"),
+               ("nearest_neighbor", "nn_blind_touch", "the blind network against the controllers it imitates"),
+               ("nn_full", "nn_blind_touch", "what the tube's pose adds to a network"),
+               ("nn_blind_touch", "nn_proprio", "what touch adds (paper figure 20)"))
+"""Paired comparisons on random orientations: (first, second, what it asks)."""
 
 
 def interval(successes: int, trials: int, confidence: float = 1.0 - LEVEL) -> tuple[float, float]:
@@ -110,14 +123,12 @@ def paired(first: str, first_rows: Sequence[dict], second: str, second_rows: Seq
 
 def study_rows(study: Path) -> dict[str, list[dict]]:
     """A finished study's trial rows on random orientations, by policy name (the best local policy's
-    from figure 14); SystemExit naming what is missing."""
-    from adroit_learner_node.generalize.study import read_jsonl
-
+    from figure 14); ValueError naming what is missing."""
     try:
         summary = json.loads((study / "summary.json").read_text())
         best = int(summary["best_local_condition"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise SystemExit(f"{study}: not a finished generalisation study (its summary.json: {exc})") from exc
+        raise ValueError(f"{study}: not a finished generalization study (its summary.json: {exc})") from exc
     files = {p.stem: p for p in sorted((study / "evals" / "random").glob("*.jsonl"))}
     files["best_local"] = study / "evals" / "fig14_local_range" / f"c{best:02d}.jsonl"
     rows = {}
@@ -125,19 +136,19 @@ def study_rows(study: Path) -> dict[str, list[dict]]:
         try:
             rows[name] = read_jsonl(path)
         except (OSError, ValueError) as exc:
-            raise SystemExit(f"{study}: cannot read {path.relative_to(study)} ({exc})") from exc
+            raise ValueError(f"{study}: cannot read {path.relative_to(study)} ({exc})") from exc
     return rows
 
 
 def study_cells(study: Path) -> tuple[int, float]:
-    """A study's condition count and span (deg), from its study.json; SystemExit naming what is wrong."""
+    """A study's condition count and span (deg), from its study.json; ValueError naming what is wrong."""
     try:
         settings = json.loads((study / "study.json").read_text())
         n, span = int(settings["conditions"]), float(settings["span_deg"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise SystemExit(f"{study}: cannot read its conditions from study.json ({exc})") from exc
+        raise ValueError(f"{study}: cannot read its conditions from study.json ({exc})") from exc
     if n < 1 or not 0 < span <= 360:
-        raise SystemExit(f"{study}: study.json has conditions {n} and span_deg {span}")
+        raise ValueError(f"{study}: study.json has conditions {n} and span_deg {span}")
     return n, span
 
 
@@ -167,7 +178,7 @@ def cell_parts(n: int, span_deg: float, parts: int) -> list[Part]:
 
 def part_of(yaw_deg: float, n: int, span_deg: float, parts: int) -> int:
     """Index into `cell_parts` of a requested heading: its cell is the nearest condition's (the
-    centres of `study.condition_angles`); a heading outside the span counts in the end part."""
+    centers of `plan.condition_angles`); a heading outside the span counts in the end part."""
     j = int((yaw_deg + span_deg / 2) // (span_deg / (n * parts)))
     return min(max(j, 0), n * parts - 1)
 
@@ -182,27 +193,24 @@ def by_part(rows: Sequence[dict], n: int, span_deg: float, parts: int = 1) -> li
     return [(f, t) for f, t in counts]
 
 
-def main(argv: list[str] | None = None) -> int:
-    from adroit_learner_node.generalize.figures import rate
-    from adroit_learner_node.generalize.report import COMPARISONS
-
-    parser = argparse.ArgumentParser(
-        prog="python -m adroit_learner_node.generalize.stats",
-        description="Success on random orientations with 95 %% intervals, and the report's paired comparisons, "
-                    "pooled over finished generalisation studies (for instance --seed 0, 1 and 2).")
-    parser.add_argument("studies", nargs="+", type=Path, help="study directories (adroit generalize --out)")
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("studies", nargs="+", type=Path, metavar="DIR",
+                        help="study directories (adroit generalize --out)")
     parser.add_argument("--parts", type=int, default=1,
                         help="count the failures in this many equal parts of each condition's cell (default 1)")
     parser.add_argument("--figure", type=Path, help="write the pooled success maps to this PNG")
-    args = parser.parse_args(argv)
+
+
+def run(args) -> int:
+    """Print the pooled rates, comparisons and failures by cell (and draw the maps with ``--figure``)."""
     if args.parts < 1:
-        parser.error(f"--parts: expected at least 1, got {args.parts}")
+        raise ValueError(f"--parts: expected at least 1, got {args.parts}")
     if args.figure and not args.figure.parent.is_dir():
-        parser.error(f"--figure {args.figure}: no directory {args.figure.parent} to write it in")
+        raise ValueError(f"--figure {args.figure}: no directory {args.figure.parent} to write it in")
     each = [study_rows(d) for d in args.studies]
     cells = {d: study_cells(d) for d in args.studies}
     if len(set(cells.values())) > 1:
-        raise SystemExit("the studies have different conditions (conditions, span_deg): "
+        raise ValueError("the studies have different conditions (conditions, span_deg): "
                          + ", ".join(f"{d} {c}" for d, c in cells.items()))
     conditions, span = cells[args.studies[0]]
     names = [n for n in each[0] if all(n in rows for rows in each)]
@@ -227,16 +235,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{part.label:17s}" + "".join(f"  {f'{counts[name][j][0]} of {counts[name][j][1]}':>18s}"
                                              for name in names))
     if args.figure:
-        from adroit_learner_node.generalize.figures import plot_map_grid
-        from adroit_learner_node.generalize.study import condition_angles
-
         marks = condition_angles(conditions, span)
         plot_map_grid([(name, rows[name], marks) for name in names], args.figure,
                       f"{len(args.studies)} studies pooled: success (green) and failure (red) by initial heading",
                       xlim=(-span / 2, span / 2))
         print(f"wrote {args.figure}")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -4,7 +4,7 @@ A `TrialSpec` names a policy file, the tube heading, the initial-state noise
 and the seed; a worker keeps one `InProcessSampleSource` and a cache of loaded
 policies and demonstration costs, so a pool serves every evaluation of a study.
 Each trial runs the controller's mean (``noise_scale`` 0) unless the spec asks
-for exploration, and reports the pickup rule's outcome (`adroit_learner_node.pickup`),
+for exploration, and reports the pickup rule's outcome (`adroit_learner_node.tasks.pickup`),
 the shaping cost of the spec's condition and the tube's actual initial heading
 (the initial-state noise also turns the tube a little, so maps plot this one).
 
@@ -23,12 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
+from adroit_msgs_py.geometry import heading_of_rotvec
 from adroit_msgs_py.layout import HAND_OBJECT
+from adroit_learner_node.outputs import atomic_save_npz, load_npz
 from adroit_learner_node.parallel import process_pool
 from adroit_policy_node.episode import OBS_TACTILE
-
-TRIAL_SEED_BASE = 1_000_000
-"""Trial seeds start here, apart from every learning run's (run seed * 10000 + episode < 2e9 also holds)."""
 
 
 @dataclass(frozen=True)
@@ -57,22 +56,19 @@ class TrialSpec:
 
 def save_demo(path: Path, demo) -> Path:
     """Write a `DemoTrajectory` atomically as ``.npz`` (x, u, q_hat, dt, yaw and, if any, glove)."""
-    from adroit_learner_node.outputs import atomic_save_npz
-
     glove = {} if demo.glove is None else {"glove": np.asarray(demo.glove)}
     atomic_save_npz(path, {"x": demo.x, "u": demo.u, "q_hat": demo.q_hat, "dt": np.array(demo.dt),
-                           "object_yaw_rad": np.array(demo.object_yaw_rad), **glove})
+                           "heading_rad": np.array(demo.heading), **glove})
     return path
 
 
 def load_demo_npz(path: Path):
     """The `DemoTrajectory` written by `save_demo`."""
-    from adroit_learner_node.demo.operator import DemoTrajectory
-    from adroit_learner_node.outputs import load_npz
+    from adroit_learner_node.demo.trajectory import DemoTrajectory
 
     a = load_npz(Path(path))
     return DemoTrajectory(x=a["x"], u=a["u"], q_hat=a["q_hat"], dt=float(a["dt"]),
-                          object_yaw_rad=float(a["object_yaw_rad"]), glove=a.get("glove"), source=str(path))
+                          heading=float(a["heading_rad"]), glove=a.get("glove"), source=str(path))
 
 
 _WORKER: dict = {}
@@ -83,12 +79,12 @@ def init_worker() -> None:
     import threadpoolctl
     import torch
 
-    from adroit_learner_node.demo.operator import pickup_sim_params
+    from adroit_learner_node.demo.operator import pickup_settings
     from adroit_learner_node.inprocess import InProcessSampleSource
 
     threadpoolctl.threadpool_limits(1)
     torch.set_num_threads(1)
-    _WORKER.update(source=InProcessSampleSource(pickup_sim_params(0.0), HAND_OBJECT), policies={}, costs={})
+    _WORKER.update(source=InProcessSampleSource(pickup_settings(0.0), HAND_OBJECT), policies={}, costs={})
 
 
 def _policy(path: str):
@@ -115,23 +111,22 @@ def _episode(spec: TrialSpec):
     which a time-invariant network policy does not have; this mirrors its reset
     and episode with an explicit length (`TrialSpec.ticks`).
     """
-    from adroit_learner_node.inprocess import sim_parameter_values
     from adroit_learner_node.sample_source import EpisodeError, EpisodeRequest
-    from adroit_policy_node.controller import build_controller, check_horizon
+    from adroit_policy_node.controller import check_horizon
+    from adroit_policy_node.factory import build_controller
     from adroit_policy_node.episode import EpisodeConfig, PolicyFault, run_driver_episode
-    from adroit_sim_node import node_params
 
     if not _WORKER:
         init_worker()
     source, policy = _WORKER["source"], _policy(spec.policy)
     request = EpisodeRequest(noise_seed=spec.seed, noise_scale=spec.noise_scale, init_seed=spec.seed,
-                             init_noise_fraction=spec.init_noise, object_yaw_rad=math.radians(spec.yaw_deg))
+                             init_noise_fraction=spec.init_noise, heading_rad=math.radians(spec.yaw_deg))
     controller = build_controller(policy, HAND_OBJECT)
     ticks = spec.ticks or controller.horizon
     if not ticks:
         raise ValueError(f"{spec.policy}: a time-invariant policy needs TrialSpec.ticks")
     check_horizon(controller, ticks)
-    source.driver.reset(node_params.initial_state(sim_parameter_values(source.sim_params, request), draw=0))
+    source.reset(request)
     config = EpisodeConfig(ticks=ticks, noise_seed=spec.seed, noise_scale=spec.noise_scale,
                            noise_sigma=request.noise_sigma)
     try:
@@ -158,10 +153,10 @@ def trial_states(spec: TrialSpec) -> tuple[dict, np.ndarray]:
 
 
 def _trial_row(spec: TrialSpec, sample) -> dict:
-    from adroit_learner_node import pickup
+    from adroit_learner_node.tasks import pickup
 
     row = asdict(spec)
-    yaw0 = math.degrees(pickup.yaw_of(sample.states[0, HAND_OBJECT.slice("obj_rot")]))
+    yaw0 = math.degrees(heading_of_rotvec(sample.states[0, HAND_OBJECT.slice("obj_rot")]))
     cost = None
     if spec.cost_demo:
         cost = float(_cost(spec.cost_demo, sample.horizon).total(sample.states[None], sample.actions[None])[0])

@@ -1,5 +1,5 @@
 # Learner configuration of the rotation task, loaded by default for it
-# (tasks.task_config; an explicit --config replaces it). Why: docs/rotation.md.
+# (tasks.task_config; an explicit --config replaces it). Why: docs/learner.md (Rotation).
 init_policy:
   # Valves integrate: a command u held for 50 ms moves a pressure 1 - exp(-2.5|u|)
   # of the way to supply or exhaust, and nothing pulls it back (no air spring).
@@ -11,6 +11,6 @@ traj_opt:
   # step lets it move about twice as fast as the default 0.5.
   kl_step: 1.0
 prior:
-  # One Gaussian over the pooled tuples (as in DESIGN.md's prototype). Measured only
+  # One Gaussian over the pooled tuples (the single-Gaussian prior). Measured only
   # together with the two changes above; the GMM was not compared on its own.
   kind: gaussian

@@ -1,4 +1,8 @@
-"""The tube pickup's success rule (paper section 8.2) and its task figures.
+"""Tube pickup (paper section 7): the task, its success rule (paper section 8.2) and figures.
+
+Variants: ``demo`` (learning from a demonstration with the shaping cost
+||q - q_hat_t||^2 + 0.1||u||^2 + 50 (z - 0.12)^2) and ``scratch`` (the paper's
+from-scratch cost, `pickup_scratch_cost`).
 
 A trial succeeds when, at the end of the episode,
 
@@ -21,17 +25,30 @@ falling or rolling away (> 0.2 m/s measured).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from adroit_msgs_py.layout import StateLayout
+from adroit_msgs_py import layout as layouts
+from adroit_msgs_py.geometry import tube_axis
+from adroit_msgs_py.layout import N_CYLINDERS, StateLayout
+from adroit_learner_node.algorithm.config import LearnerConfig
+from adroit_learner_node.algorithm.costs import pickup_demo_cost, pickup_scratch_cost
+from adroit_learner_node.algorithm.init_policy import demo_controller
+from adroit_learner_node.algorithm.iteration import TrajectoryLearner
+from adroit_learner_node.algorithm.lqg import LinearGaussianController
 from adroit_learner_node.demo.operator import DEMO_DURATION_S, ScriptedOperator
+from adroit_learner_node.demo.replay import load_demo
+from adroit_learner_node.tasks.spec import TaskSpec, check_variant
+from adroit_policy_node.teleop import TeleopMapping
+from adroit_sim_node.model import tendon_jacobian
+from adroit_sim_node.settings import SimSettings
+
+VARIANTS = ("demo", "scratch")
 
 TUBE_HALF_LENGTH_M = 0.125
-"""Half the tube's length (adroit_sim_node.scenes.TUBE_LENGTH_M / 2): axis centre to each end."""
+"""Half the tube's length (adroit_sim_node.scenes.TUBE_LENGTH_M / 2): axis center to each end."""
 
 
 @dataclass(frozen=True)
@@ -66,7 +83,7 @@ class PickupOutcome:
     Attributes:
         success: all three conditions hold.
         end_heights_m: (2,) heights of the tube's two axis end points, m.
-        height_m: the tube centre's final height, m.
+        height_m: the tube center's final height, m.
         align_deg: final angle between the tube axis and the x axis, deg.
         max_speed_m_s / max_angular_rad_s: over the last frames.
         lifted / aligned / stationary: the three conditions.
@@ -86,22 +103,8 @@ class PickupOutcome:
         return asdict(self)
 
 
-def tube_axis(rotvec: np.ndarray) -> np.ndarray:
-    """(..., 3) unit vectors along the tube (its body x) for (..., 3) rotation vectors."""
-    r = np.asarray(rotvec, dtype=float)
-    angle = np.linalg.norm(r, axis=-1, keepdims=True)
-    safe = np.where(angle > 1e-12, angle, 1.0)
-    k = np.where(angle > 1e-12, r / safe, 0.0)
-    x = np.zeros_like(r)
-    x[..., 0] = 1.0
-    c, s = np.cos(angle), np.sin(angle)
-    # Rodrigues: R e_x = e_x cos + (k x e_x) sin + k (k . e_x)(1 - cos).
-    cross = np.stack([np.zeros_like(k[..., 0]), k[..., 2], -k[..., 1]], axis=-1)
-    return x * c + cross * s + k * k[..., :1] * (1 - c)
-
-
 def tube_ends(pos: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
-    """(..., 2, 3) the tube's axis end points, m, from (..., 3) centre and rotation vector."""
+    """(..., 2, 3) the tube's axis end points, m, from (..., 3) center and rotation vector."""
     axis = tube_axis(rotvec) * TUBE_HALF_LENGTH_M
     return np.stack([pos + axis, pos - axis], axis=-2)
 
@@ -140,21 +143,10 @@ def pickup_figures(layout: StateLayout, rule: SuccessRule = SuccessRule()) -> Ca
     return figures
 
 
-def yaw_of(rotvec: np.ndarray) -> float:
-    """The tube's heading about world z, rad, in (-pi/2, pi/2] (a tube has no front)."""
-    axis = tube_axis(rotvec)
-    yaw = math.atan2(float(axis[1]), float(axis[0]))
-    if yaw > math.pi / 2:
-        yaw -= math.pi
-    elif yaw <= -math.pi / 2:
-        yaw += math.pi
-    return yaw
-
-
 PICKUP_HORIZON = 120
 """T of the pickup without a demonstration: 6 s at 20 Hz, the scripted demonstration's length."""
 LIFT_TARGET_POS = np.array([0.01, 0.11, 0.12])
-"""From-scratch goal of the tube centre, m: above its start, 0.12 m up (the paper's lift height),
+"""From-scratch goal of the tube center, m: above its start, 0.12 m up (the paper's lift height),
 where the scripted operator's grasp holds it in y."""
 GRASP_POSE = ScriptedOperator(0.0).glove(DEMO_DURATION_S)
 """q* of the from-scratch cost (24,), rad: the scripted operator's final glove pose, a grasp."""
@@ -170,10 +162,6 @@ The learner's general default (0.01, std 0.1) is three times the demonstration's
 
 def learner_config(base=None):
     """The learner configuration for the pickup: `base` (default LearnerConfig()) with `DEMO_VARIANCE`."""
-    from dataclasses import replace
-
-    from adroit_learner_node.algorithm.config import LearnerConfig
-
     base = base or LearnerConfig()
     return replace(base, init_policy=replace(base.init_policy, demo_variance=DEMO_VARIANCE))
 
@@ -192,14 +180,9 @@ def teleop_controller(glove: np.ndarray, layout, variance: float, mapping=None):
         K[:, q] = g J,  K[:, qdot] = g d J,  k_t = -g J q^c_t,
 
     with the glove trajectory q^c_t (T, 24). Along the demonstrated states its mean is the
-    demonstration's commands (the paper's initialisation); away from them it keeps the
+    demonstration's commands (the paper's initialization); away from them it keeps the
     operator's corrections, where replaying the commands open-loop does not.
     """
-    from adroit_learner_node.algorithm.lqg import LinearGaussianController
-    from adroit_msgs_py.layout import N_CYLINDERS
-    from adroit_policy_node.teleop import TeleopMapping
-    from adroit_sim_node.model import tendon_jacobian
-
     mapping = mapping or TeleopMapping(tendon_jacobian())
     glove = np.asarray(glove, float)
     if glove.ndim != 2 or glove.shape[1] != mapping.jacobian.shape[1] or not np.all(np.isfinite(glove)):
@@ -220,14 +203,10 @@ def demo_learner(config, task, demo, init: str = "teleop"):
     * ``teleop`` (default, when the demonstration has its glove trajectory): the teleop law
       that produced it (`teleop_controller`). Its replay keeps the operator's feedback: at
       -27 and -45 deg it lifted the tube in 30 and 26 of 40 trials of its +-9 deg cell,
-      against 3 and 0 for the open-loop commands (docs/pickup.md);
+      against 3 and 0 for the open-loop commands (docs/demonstrations.md);
     * ``commands``: the demonstration's control trajectory (paper 7.4, `demo_controller`),
       also used when the demonstration has no glove trajectory.
     """
-    from adroit_learner_node.algorithm.init_policy import demo_controller
-    from adroit_learner_node.algorithm.iteration import TrajectoryLearner
-    from adroit_msgs_py.layout import N_CYLINDERS
-
     if init not in DEMO_INITS:
         raise ValueError(f"init: expected one of {DEMO_INITS}, got {init!r}")
     if init == "teleop" and demo.glove is not None:
@@ -236,3 +215,29 @@ def demo_learner(config, task, demo, init: str = "teleop"):
     else:
         initial = demo_controller(np.asarray(demo.u)[:task.horizon], task.layout.dim, config.init_policy)
     return TrajectoryLearner(config, task.cost, task.horizon, task.layout.dim, N_CYLINDERS, initial=initial)
+
+
+def pickup(variant: str = "demo", demo=None, horizon: int | None = None) -> TaskSpec:
+    """The pickup task `variant`.
+
+    Args:
+        variant: "demo" or "scratch" (see the module docstring).
+        demo: a `DemoTrajectory` or a recording path; required for "demo", and for
+            "scratch" it sets the tube heading and horizon if given.
+        horizon: T (default: the demonstration's, else `PICKUP_HORIZON`).
+    """
+    check_variant("pickup", variant, VARIANTS)
+    if isinstance(demo, (str, bytes)) or hasattr(demo, "__fspath__"):
+        demo = load_demo(demo)
+    if variant == "demo" and demo is None:
+        raise ValueError("pickup demo: a demonstration is required (adroit learn pickup --demo FILE)")
+    lay = layouts.HAND_OBJECT
+    T = horizon or (demo.T if demo is not None else PICKUP_HORIZON)
+    heading = demo.heading if demo is not None else 0.0
+    if variant == "demo":
+        cost = pickup_demo_cost(lay, demo.trimmed(T).q_hat)
+    else:
+        cost = pickup_scratch_cost(lay, GRASP_POSE, LIFT_TARGET_POS, np.zeros(3))
+    return TaskSpec("pickup", variant, SimSettings(scene="pickup", heading_rad=heading), lay, T, cost,
+                    pickup_figures(lay),
+                    "lift_height_m")

@@ -14,10 +14,11 @@ import io
 import os
 import platform
 import sys
-import tempfile
 from collections.abc import Iterator
 from datetime import datetime, timezone
 from pathlib import Path
+
+from adroit_learner_node.outputs import atomic_write_text
 
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
 
@@ -53,7 +54,4 @@ def recorded(name: str, results_dir: Path = RESULTS_DIR) -> Iterator[None]:
               f"(load average {os.getloadavg()[0]:.2f} at the end)\n"
               f"# command: python bench/{name}.py {' '.join(sys.argv[1:])}".rstrip() + "\n")
     results_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=results_dir, prefix=name, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(header + tee.copy.getvalue())
-    os.replace(tmp, results_dir / f"{name}.txt")
+    atomic_write_text(results_dir / f"{name}.txt", header + tee.copy.getvalue())

@@ -42,7 +42,8 @@ from adroit_msgs_py.layout import HAND, HAND_OBJECT
 from adroit_learner_node.demo import record as demo_record
 from adroit_learner_node.demo import topics as demo_topics
 from adroit_learner_node.demo.bag import BagWriter, header_stamp_ns
-from adroit_learner_node.demo.loader import load_demonstration, load_recording
+from adroit_learner_node.demo.loader import load_demonstration
+from adroit_learner_node.demo.recording import load_recording
 from adroit_learner_node.demo.replay import load_demo
 from adroit_learner_node.demo.resample import Stream, hold_indices, resample_hold
 from adroit_learner_node.demo.topics import (

@@ -330,7 +330,7 @@ def test_study_json_echoes_the_study_file_with_the_options(tmp_path):
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     settings = settings_from_args(parser.parse_args(["--config", str(config), "--out", str(out), "--trials", "3",
-                                                     "--no-videos", "--workers", "1"]))
+                                                     "--no-video", "--workers", "1"]))
     assert (settings.conditions, settings.span_deg, settings.trials, settings.videos, settings.workers) == (
         2, 30.0, 3, 0, 1)
     Study(settings).prepare()

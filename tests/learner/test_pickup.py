@@ -218,7 +218,9 @@ def test_scripted_recording_through_the_lockstep_graph_is_the_in_process_demonst
     step, the episode is draw 0 of the same seed (initial state and sensor noise), and the loader
     puts the j-th command on the j-th frame. Any frame answered with another frame's glove
     angles, or a command placed one frame off, would change u from there on."""
-    from adroit_learner_node.demo.loader import TIMING_KEY, load_demonstration, load_recording
+    from adroit_learner_node.demo.loader import load_demonstration
+    from adroit_learner_node.demo.recording import load_recording
+    from adroit_learner_node.demo.topics import TIMING_KEY
     from adroit_learner_node.demo.replay import load_demo
 
     out = tmp_path / "demo.mcap"

@@ -1,11 +1,11 @@
 """`adroit evaluate POLICY_OR_DEMO --scene pickup ...`: success of a controller over tube headings.
 
-    adroit evaluate POLICY_OR_DEMO --scene pickup (--headings A0:A1:STEP | A,B,C | --random N [--range A0:A1])
+    adroit evaluate POLICY_OR_DEMO --scene pickup (--headings A0:A1:STEP | A,B,C | --random N [--heading-range A0:A1])
                     [--trials M] --out DIR [--seed S] [--demo FILE] [--init-noise F] [--workers W]
 
 POLICY_OR_DEMO is a policy file (``.npz``/``.pt``, e.g. a run's ``policy.npz``)
 or a demonstration recording (``.mcap``), replayed open-loop. Each heading
-(degrees; from ``--headings`` or ``--random N`` uniform in ``--range``) gets M
+(degrees; from ``--headings`` or ``--random N`` uniform in ``--heading-range``) gets M
 trials whose initial state carries small noise (``--init-noise``, a fraction
 of each variable's range, as the sim's ``initial_state.noise_fraction``), each
 with its own seed: what the paper randomizes. Trials run in parallel, one
@@ -72,9 +72,9 @@ def parse_range(text: str) -> tuple[float, float]:
     try:
         a0, a1 = (float(v) for v in text.split(":"))
     except ValueError:
-        raise ValueError(f"--range: expected A0:A1 in degrees, got {text!r}") from None
+        raise ValueError(f"--heading-range: expected A0:A1 in degrees, got {text!r}") from None
     if a1 < a0:
-        raise ValueError(f"--range: expected A0 <= A1, got {text!r}")
+        raise ValueError(f"--heading-range: expected A0 <= A1, got {text!r}")
     return a0, a1
 
 
@@ -199,8 +199,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     which = parser.add_mutually_exclusive_group(required=True)
     which.add_argument("--headings", metavar="HEADINGS",
                        help="tube headings, degrees: A0:A1:STEP (A1 included when on the grid) or A,B,C")
-    which.add_argument("--random", type=int, help="N headings uniform in --range")
-    parser.add_argument("--range", default="-15:15", help="A0:A1 degrees for --random (default %(default)s)")
+    which.add_argument("--random", type=int, help="N headings uniform in --heading-range")
+    parser.add_argument("--heading-range", default="-15:15", help="A0:A1 degrees for --random (default %(default)s)")
     parser.add_argument("--trials", type=int, default=1, help="trials per heading")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--seed", type=int, default=0)
@@ -215,7 +215,7 @@ def run(args) -> int:
     if not 0 <= args.seed < 20_000:
         raise ValueError(f"--seed: expected 0 <= seed < 20000, got {args.seed}")
     headings = (parse_headings(args.headings) if args.headings is not None
-                else random_angles(args.random, parse_range(args.range), args.seed))
+                else random_angles(args.random, parse_range(args.heading_range), args.seed))
     trials = make_trials(headings, args.trials, args.seed)
     _, demo, kind = load_subject(args.subject)  # fail here, not in a worker, on a bad file
     args.out.mkdir(parents=True, exist_ok=True)

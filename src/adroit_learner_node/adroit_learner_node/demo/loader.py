@@ -15,14 +15,9 @@ from pathlib import Path
 from adroit_msgs_py import names
 from adroit_msgs_py.layout import HAND_OBJECT, StateLayout
 from adroit_msgs_py.timing import CONTROL_PERIOD_S
-from adroit_learner_node.demo.recording import (
-    Recording,
-    RecordingError,
-    TopicRecord,
-    load_recording,
-)
+from adroit_learner_node.demo.recording import RecordingError, load_recording
 from adroit_learner_node.demo.resample import demonstration
-from adroit_learner_node.demo.topics import NAMESPACE_KEY, TIMING_KEY
+from adroit_learner_node.demo.topics import NAMESPACE_KEY
 from adroit_learner_node.demo.trajectory import DemoTrajectory
 
 _NS_PER_S = 1_000_000_000
@@ -51,14 +46,3 @@ def load_demonstration(path: str | Path, layout: StateLayout = HAND_OBJECT, dt: 
         return demonstration(rec, layout, int(round(dt * _NS_PER_S)), ns)
     except ValueError as err:
         raise RecordingError(f"{rec.path}: {err}") from None
-
-
-__all__ = [
-    "DemoTrajectory",
-    "Recording",
-    "RecordingError",
-    "TIMING_KEY",
-    "TopicRecord",
-    "load_demonstration",
-    "load_recording",
-]

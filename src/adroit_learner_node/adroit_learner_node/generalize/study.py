@@ -1,7 +1,7 @@
 """``adroit generalize``: the paper's section 8 as one resumable study.
 
     adroit generalize --out DIR [--config STUDY.yaml] [--seed S] [--conditions N] [--span-deg D]
-                      [--iterations K] [--samples N] [--trials M] [--workers W] [--no-videos] [--resume]
+                      [--iterations K] [--samples N] [--trials M] [--workers W] [--no-video] [--resume]
 
 The study file (`settings.DEFAULT_CONFIG` unless ``--config``) holds every setting; the options
 override the few that are varied most. `Study.run` runs the stages (`stages`) in a pool of
@@ -171,7 +171,7 @@ def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialP
 
 
 OPTIONS = {"seed": "--seed", "conditions": "--conditions", "span_deg": "--span-deg", "iterations": "--iterations",
-           "samples": "--samples", "trials": "--trials", "workers": "--workers", "videos": "--no-videos",
+           "samples": "--samples", "trials": "--trials", "workers": "--workers", "videos": "--no-video",
            "out": "--out", "resume": "--resume"}
 """The settings that options give, by setting; every other setting is the study file's."""
 SUMMARY_KEYS = ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
@@ -195,7 +195,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=int, default=None, help=f"episodes per iteration {default('samples')}")
     parser.add_argument("--trials", type=int, default=None, help=f"per evaluation {default('trials')}")
     parser.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
-    parser.add_argument("--no-videos", action="store_true", help="no rollout videos in the report")
+    parser.add_argument("--no-video", action="store_true", help="no rollout videos in the report")
     parser.add_argument("--resume", action="store_true", help="continue the study in --out")
 
 
@@ -203,7 +203,7 @@ def settings_from_args(args) -> StudySettings:
     """The study file's settings with the options' overrides; ValueError naming the option or the file's key."""
     given = {key: getattr(args, key) for key in ("seed", "conditions", "span_deg", "iterations", "samples", "trials")
              if getattr(args, key) is not None}
-    if args.no_videos:
+    if args.no_video:
         given["videos"] = 0
     runtime = {"out": args.out, "resume": bool(args.resume)}
     if args.workers is not None:

@@ -33,8 +33,13 @@ from pathlib import Path
 import numpy as np
 
 from adroit_learner_node import seeds
+from adroit_learner_node.demo.replay import load_demo, replay_policy
+from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.outputs import atomic_write_json, atomic_write_text
 from adroit_learner_node.parallel import process_pool
+from adroit_learner_node.sample_source import EpisodeError, EpisodeRequest
+from adroit_learner_node.tasks import make_task, pickup
+from adroit_policy_node.policy_files import load_policy
 
 
 @dataclass(frozen=True)
@@ -95,12 +100,10 @@ def random_angles(n: int, bounds: tuple[float, float], seed: int) -> list[float]
 
 def load_subject(path: Path):
     """(policy, demo or None, kind) of a policy file or a demonstration recording."""
-    from adroit_learner_node.demo.replay import load_demo, replay_policy
 
     if path.suffix.lower() == ".mcap":
         demo = load_demo(path)
         return replay_policy(demo), demo, "demonstration (open-loop replay)"
-    from adroit_policy_node.policy_files import load_policy
 
     return load_policy(path), None, "policy"
 
@@ -110,12 +113,9 @@ _WORKER: dict = {}
 
 def _init_worker(subject: str, demo_path: str, init_noise: float) -> None:
     """Per process: the subject, the task (cost) and a driver of its own."""
-    from adroit_learner_node.inprocess import InProcessSampleSource
-    from adroit_learner_node.tasks import make_task
 
     policy, demo, _ = load_subject(Path(subject))
     if demo_path:
-        from adroit_learner_node.demo.replay import load_demo
 
         demo = load_demo(demo_path)
     task = make_task("pickup", "demo" if demo is not None else "scratch", demo=demo, horizon=policy.horizon)
@@ -125,8 +125,6 @@ def _init_worker(subject: str, demo_path: str, init_noise: float) -> None:
 
 def run_trial(trial: Trial) -> dict:
     """One trial in this worker; returns its JSON-able result."""
-    from adroit_learner_node.tasks import pickup
-    from adroit_learner_node.sample_source import EpisodeError, EpisodeRequest
 
     task, policy = _WORKER["task"], _WORKER["policy"]
     request = EpisodeRequest(noise_seed=trial.seed, noise_scale=0.0, init_seed=trial.seed,

@@ -25,6 +25,7 @@ import numpy as np
 
 from adroit_msgs_py.policy_payloads import with_time
 from adroit_learner_node import seeds
+from adroit_learner_node.demo.operator import ScriptedOperator
 from adroit_learner_node.generalize import trials as tr
 from adroit_learner_node.generalize.figures import rate
 from adroit_learner_node.generalize.settings import NetworkSpec, StudySettings
@@ -79,7 +80,6 @@ class StudyPlan:
     @property
     def horizon(self) -> int:
         """T of every episode: `StudySettings.horizon`, else the scripted demonstration's length."""
-        from adroit_learner_node.demo.operator import ScriptedOperator
 
         return self.s.horizon or ScriptedOperator(0.0).steps
 

@@ -21,6 +21,7 @@ import yaml
 
 from adroit_msgs_py.policy_payloads import SELECTOR_FULL_STATE, SELECTOR_PROPRIO, SELECTOR_PROPRIO_TOUCH
 from adroit_learner_node.algorithm.config import OVER_BUDGET, TrajOptConfig
+from adroit_learner_node.demo import operator
 from adroit_learner_node.generalize.trials import default_workers
 
 DEFAULT_CONFIG = Path(__file__).parent / "data" / "study.yaml"
@@ -240,8 +241,6 @@ def operator_digest() -> str:
     """A digest of the scripted operator's strategies and demonstration length: every
     demonstration, and so everything after it, depends on them, and ``--resume`` must not mix
     the artifacts of two operators."""
-    from adroit_learner_node.demo import operator
-
     return hashlib.sha256(repr((operator.DEMO_DURATION_S, operator.STRATEGIES)).encode()).hexdigest()[:16]
 
 

@@ -24,17 +24,24 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+import threadpoolctl
 
 from adroit_msgs_py.layout import HAND_OBJECT
 from adroit_msgs_py.payloads import Sample
 from adroit_msgs_py.policy_payloads import NearestNeighborPolicySet
 from adroit_learner_node import seeds
 from adroit_learner_node.algorithm.config import TrajOptConfig
+from adroit_learner_node.demo.operator import demonstrate
+from adroit_learner_node.demo.replay import replay_policy
 from adroit_learner_node.generalize import trials as tr
+from adroit_learner_node.generalize.distill import distill, ensemble
 from adroit_learner_node.generalize.figures import rate
-from adroit_learner_node.generalize.plan import NEAREST_NEIGHBOR, Evaluation, StudyPlan
+from adroit_learner_node.generalize.plan import Evaluation, NEAREST_NEIGHBOR, StudyPlan
+from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.outputs import atomic_save_npz, atomic_write, atomic_write_text, load_npz
 from adroit_learner_node.progress import Progress
+from adroit_learner_node.run import LearningRun, RunSettings
+from adroit_learner_node.tasks import make_task, pickup, task_config
 from adroit_policy_node.episode import OBS_TACTILE
 from adroit_policy_node.policy_files import load_policy, save_policy
 
@@ -102,9 +109,6 @@ class TrainJob:
 
 def demo_job(job: DemoJob) -> Path:
     """Demonstrate at the job's heading; write its demonstration and replay (atomically)."""
-    from adroit_learner_node.demo.operator import demonstrate
-    from adroit_learner_node.demo.replay import replay_policy
-
     demo = demonstrate(math.radians(job.yaw_deg))
     atomic_policy(job.replay, replay_policy(demo))
     tr.save_demo(job.demo, demo)
@@ -113,8 +117,6 @@ def demo_job(job: DemoJob) -> Path:
 
 def local_learning(job: LearnJob):
     """(task, learner configuration, first learner) of a condition's local policy."""
-    from adroit_learner_node.tasks import make_task, pickup, task_config
-
     demo = tr.load_demo_npz(job.demo)
     task = make_task("pickup", "demo", demo=demo, horizon=job.horizon)
     config = pickup.learner_config(task_config("pickup"))
@@ -127,9 +129,6 @@ def local_learning(job: LearnJob):
 
 def learn_job(job: LearnJob) -> Path:
     """A local policy from a demonstration: `LearningRun` with resume, then the local policy file."""
-    from adroit_learner_node.inprocess import InProcessSampleSource
-    from adroit_learner_node.run import LearningRun, RunSettings
-
     task, config, learner = local_learning(job)
     source = InProcessSampleSource(task.sim, task.layout)
     settings = RunSettings(job.iterations, job.samples, job.seed, job.run, resume=True,
@@ -150,10 +149,6 @@ def start_job(job: LearnJob) -> Path:
 
 def train_job(job: TrainJob) -> Path:
     """Distill one network from the sample files; write its policy and training record."""
-    import threadpoolctl
-
-    from adroit_learner_node.generalize.distill import distill
-
     threadpoolctl.threadpool_limits(1)
     samples, policies = [], []
     for sample_file, local_file in job.data:
@@ -179,8 +174,6 @@ def choose_candidate(rates: list[float]) -> int:
 
 def select_samples(samples: list, mode: str) -> list[int]:
     """Indices of the episodes the networks learn from (see `StudySettings.network_samples`)."""
-    from adroit_learner_node.tasks import pickup
-
     if mode == "all":
         return list(range(len(samples)))
     ok = [i for i, s in enumerate(samples) if pickup.evaluate(s.states, HAND_OBJECT).success]
@@ -291,8 +284,6 @@ def select_networks(plan: StudyPlan, pool: tr.TrialPool, progress: Progress) -> 
 
 def merge_networks(plan: StudyPlan) -> None:
     """Each network as the ensemble of its trainings (policies/<name>.npz); its record lists the members'."""
-    from adroit_learner_node.generalize.distill import ensemble
-
     for n in plan.s.networks:
         members = [plan.candidate(n.name, j) for j in range(plan.s.nn_ensemble)]
         reports = [json.loads(report.read_text()) for _, report in members]

@@ -22,14 +22,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from adroit_msgs_py.layout import HAND_OBJECT
-from adroit_learner_node.generalize import stages
-from adroit_learner_node.generalize import trials as tr
+from adroit_learner_node.demo.operator import ScriptedOperator, demonstrate
+from adroit_learner_node.generalize import stages, trials as tr
 from adroit_learner_node.generalize.figures import rate
 from adroit_learner_node.generalize.plan import StudyPlan, named_conditions
 from adroit_learner_node.generalize.report import write_report
 from adroit_learner_node.generalize.settings import SettingError, StudySettings, load_settings
 from adroit_learner_node.outputs import atomic_write_text
 from adroit_learner_node.progress import Progress
+from adroit_learner_node.tasks import pickup
 
 STAGES = (("1/6 demonstrations", stages.demos), ("2/6 local policies", stages.local_policies),
           ("3/6 network data", stages.network_data), ("4/6 networks", stages.networks),
@@ -141,9 +142,6 @@ def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialP
     trials where they differ. Refuses a directory that already holds a measurement of condition i,
     and indices outside the cell's trials.
     """
-    from adroit_learner_node.demo.operator import ScriptedOperator, demonstrate
-    from adroit_learner_node.tasks import pickup
-
     study = StudyPlan(settings)
     if not 0 <= i < settings.conditions:
         raise ValueError(f"condition {i}: the study has conditions 0..{settings.conditions - 1}")

@@ -25,9 +25,18 @@ import numpy as np
 
 from adroit_msgs_py.geometry import heading_of_rotvec
 from adroit_msgs_py.layout import HAND_OBJECT
+from adroit_learner_node.algorithm.costs import pickup_demo_cost
+from adroit_learner_node.demo.operator import pickup_settings
+from adroit_learner_node.demo.trajectory import DemoTrajectory
+from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.outputs import atomic_save_npz, load_npz
 from adroit_learner_node.parallel import process_pool
-from adroit_policy_node.episode import OBS_TACTILE
+from adroit_learner_node.sample_source import EpisodeError, EpisodeRequest
+from adroit_learner_node.tasks import pickup
+from adroit_policy_node.controller import check_horizon
+from adroit_policy_node.episode import EpisodeConfig, OBS_TACTILE, PolicyFault, run_driver_episode
+from adroit_policy_node.factory import build_controller
+from adroit_policy_node.policy_files import load_policy
 
 
 @dataclass(frozen=True)
@@ -64,7 +73,6 @@ def save_demo(path: Path, demo) -> Path:
 
 def load_demo_npz(path: Path):
     """The `DemoTrajectory` written by `save_demo`."""
-    from adroit_learner_node.demo.trajectory import DemoTrajectory
 
     a = load_npz(Path(path))
     return DemoTrajectory(x=a["x"], u=a["u"], q_hat=a["q_hat"], dt=float(a["dt"]),
@@ -79,8 +87,6 @@ def init_worker() -> None:
     import threadpoolctl
     import torch
 
-    from adroit_learner_node.demo.operator import pickup_settings
-    from adroit_learner_node.inprocess import InProcessSampleSource
 
     threadpoolctl.threadpool_limits(1)
     torch.set_num_threads(1)
@@ -88,7 +94,6 @@ def init_worker() -> None:
 
 
 def _policy(path: str):
-    from adroit_policy_node.policy_files import load_policy
 
     if path not in _WORKER["policies"]:
         _WORKER["policies"][path] = load_policy(Path(path))
@@ -96,7 +101,6 @@ def _policy(path: str):
 
 
 def _cost(path: str, horizon: int):
-    from adroit_learner_node.algorithm.costs import pickup_demo_cost
 
     key = (path, horizon)
     if key not in _WORKER["costs"]:
@@ -111,10 +115,6 @@ def _episode(spec: TrialSpec):
     which a time-invariant network policy does not have; this mirrors its reset
     and episode with an explicit length (`TrialSpec.ticks`).
     """
-    from adroit_learner_node.sample_source import EpisodeError, EpisodeRequest
-    from adroit_policy_node.controller import check_horizon
-    from adroit_policy_node.factory import build_controller
-    from adroit_policy_node.episode import EpisodeConfig, PolicyFault, run_driver_episode
 
     if not _WORKER:
         init_worker()
@@ -137,7 +137,6 @@ def _episode(spec: TrialSpec):
 
 def run_trial(spec: TrialSpec) -> dict:
     """One trial; its JSON-able result (the spec, the outcome, ``angle_deg`` the actual initial heading)."""
-    from adroit_learner_node.sample_source import EpisodeError
 
     try:
         sample = _episode(spec)
@@ -153,7 +152,6 @@ def trial_states(spec: TrialSpec) -> tuple[dict, np.ndarray]:
 
 
 def _trial_row(spec: TrialSpec, sample) -> dict:
-    from adroit_learner_node.tasks import pickup
 
     row = asdict(spec)
     yaw0 = math.degrees(heading_of_rotvec(sample.states[0, HAND_OBJECT.slice("obj_rot")]))

@@ -18,9 +18,15 @@ import numpy as np
 from adroit_msgs_py.layout import HAND_OBJECT
 from adroit_learner_node.demo.library import Floor
 from adroit_learner_node.demo.operator import ScriptedOperator, pickup_settings, play_demonstration
+from adroit_learner_node.demo.replay import replay_policy
 from adroit_learner_node.demo.strategy import Strategy
 from adroit_learner_node.demo.trajectory import DemoTrajectory
+from adroit_learner_node.inprocess import InProcessSampleSource
+from adroit_learner_node.sample_source import EpisodeRequest
 from adroit_learner_node.tasks import pickup
+from adroit_policy_node.teleop import TeleopMapping
+from adroit_sim_node.driver import SimulationUnstable
+from adroit_sim_node.model import tendon_jacobian
 
 RESTING_HEIGHT_M = 0.025
 """Height of the tube's center lying on the table (its radius)."""
@@ -35,9 +41,6 @@ class Rehearsal:
     """
 
     def __init__(self, held: bool = False):
-        from adroit_learner_node.inprocess import InProcessSampleSource
-        from adroit_policy_node.teleop import TeleopMapping
-        from adroit_sim_node.model import tendon_jacobian
 
         self.source = InProcessSampleSource(pickup_settings(0.0), HAND_OBJECT)
         self.mapping = TeleopMapping(tendon_jacobian())
@@ -49,14 +52,12 @@ class Rehearsal:
     @staticmethod
     def request(heading_deg: float, init_seed: int, init_noise: float):
         """The episode request of a rollout: no exploration noise, the given initial state."""
-        from adroit_learner_node.sample_source import EpisodeRequest
 
         return EpisodeRequest(0, 0.0, init_seed, init_noise, math.radians(heading_deg))
 
     def demonstration(self, strategy: Strategy, heading_deg: float, init_seed: int = 0,
                       init_noise: float = 0.0) -> DemoTrajectory | None:
         """The strategy's demonstration at the heading; None if the physics diverged."""
-        from adroit_sim_node.driver import SimulationUnstable
 
         request = self.request(heading_deg, init_seed, init_noise)
         self.source.reset(request)
@@ -75,8 +76,6 @@ class Rehearsal:
     def replay(self, demo: DemoTrajectory, heading_deg: float, init_seed: int = 0,
                init_noise: float = 0.0) -> tuple[pickup.PickupOutcome, float] | None:
         """`play`'s result for `demo`'s valve commands sent open-loop (`replay_policy`)."""
-        from adroit_learner_node.demo.replay import replay_policy
-        from adroit_sim_node.driver import SimulationUnstable
 
         try:
             sample = self.source.run(replay_policy(demo), self.request(heading_deg, init_seed, init_noise))

@@ -95,7 +95,7 @@ def random_angles(n: int, bounds: tuple[float, float], seed: int) -> list[float]
     """`n` headings uniform in `bounds` (deg), from `seed`."""
     if n < 1:
         raise ValueError(f"--random: expected >= 1, got {n}")
-    return [float(a) for a in seeds.stream(seed, 7).uniform(bounds[0], bounds[1], n)]
+    return seeds.uniform_headings(n, bounds[0], bounds[1], seed, seeds.EVALUATION_HEADING_STREAM)
 
 
 def load_subject(path: Path):

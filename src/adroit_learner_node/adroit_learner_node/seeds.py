@@ -76,3 +76,12 @@ def network_training(study_seed: int, member: int) -> int:
 def stream(*key: int) -> np.random.Generator:
     """A generator for the random draw named by `key` (owning seed, stream word, ...)."""
     return np.random.default_rng(np.random.SeedSequence(key))
+
+
+EVALUATION_HEADING_STREAM = 7
+"""Second word of the draw of `adroit evaluate --random`'s headings."""
+
+
+def uniform_headings(n: int, lo: float, hi: float, *key: int) -> list[float]:
+    """`n` headings (deg) uniform in [lo, hi), drawn from the stream `key` (`stream`)."""
+    return [float(a) for a in stream(*key).uniform(lo, hi, n)]

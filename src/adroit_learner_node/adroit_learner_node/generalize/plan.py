@@ -48,11 +48,6 @@ def named_conditions(n: int) -> list[int]:
     return sorted({int(round(v)) for v in np.linspace(0, n - 1, min(4, n))})
 
 
-def uniform_angles(n: int, lo: float, hi: float, key: tuple[int, ...]) -> list[float]:
-    """(n,) headings uniform in [lo, hi), drawn from the stream `key` (`seeds.stream`)."""
-    return [float(a) for a in seeds.stream(*key).uniform(lo, hi, n)]
-
-
 def read_jsonl(path: Path) -> list[dict]:
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
 
@@ -74,8 +69,8 @@ class StudyPlan:
         self.out = Path(settings.out)
         self.angles = condition_angles(settings.conditions, settings.span_deg)
         self.half_cell = settings.span_deg / (2 * settings.conditions)
-        self.random_angles = uniform_angles(settings.trials, -settings.span_deg / 2, settings.span_deg / 2,
-                                            (settings.seed, 1))
+        self.random_angles = seeds.uniform_headings(settings.trials, -settings.span_deg / 2,
+                                                    settings.span_deg / 2, settings.seed, 1)
 
     @property
     def horizon(self) -> int:
@@ -137,7 +132,7 @@ class StudyPlan:
     def cell_angles(self, i: int, n: int, stream: int) -> list[float]:
         """(n,) headings uniform within +- half a cell of condition i, drawn from the study's seed and `stream`."""
         a = self.angles[i]
-        return uniform_angles(n, a - self.half_cell, a + self.half_cell, (self.s.seed, stream, i))
+        return seeds.uniform_headings(n, a - self.half_cell, a + self.half_cell, self.s.seed, stream, i)
 
     def neighborhood(self, i: int) -> list[float]:
         return self.cell_angles(i, self.s.trials, 2)
@@ -195,8 +190,8 @@ class StudyPlan:
 
     def selection_evaluations(self) -> list[Evaluation]:
         """Closed-loop trials of every candidate network on the selection headings."""
-        angles = uniform_angles(self.s.nn_select_trials, -self.s.span_deg / 2, self.s.span_deg / 2,
-                                (self.s.seed, 3))
+        angles = seeds.uniform_headings(self.s.nn_select_trials, -self.s.span_deg / 2, self.s.span_deg / 2,
+                                        self.s.seed, 3)
         return [Evaluation("selection", f"{n.name}_seed{j}", self.specs(self.candidate(n.name, j)[0], angles,
                                                                          self.seed0(300), self.s.init_noise, None))
                 for n in self.s.networks for j in range(self.s.nn_seeds)]

@@ -1,6 +1,7 @@
 """Benchmarks of the simulated hand (prints figures; no assertions on time).
 
-1. One physics step inside the MuJoCo driver vs a bare mj_step of the same compiled model.
+1. One physics step inside the MuJoCo driver vs a bare mj_step of the same compiled model,
+   for each pneumatics law: the default's line first, then the other's, measured in turn.
 2. Real-time factor of a 5 s lockstep episode through real ROS processes (sim process +
    a trivial zero-command controller answering each complete frame).
 3. Realtime mode: publish rate and period jitter of joint_states.
@@ -26,15 +27,23 @@ from adroit_sim_node import scenes  # noqa: E402
 from adroit_sim_node.driver import DriverConfig  # noqa: E402
 from adroit_msgs_py.timing import STEPS_PER_PERIOD  # noqa: E402
 from adroit_sim_node.mujoco_driver import MujocoDriver  # noqa: E402
+from adroit_sim_node.pneumatics import DEFAULT_PNEUMATICS_MODEL, PNEUMATICS_MODELS, PneumaticsConfig  # noqa: E402
 from results import recorded
 
 
-def bench_step(scene: str, periods: int = 40, pairs: int = 15) -> None:
-    """Driver step vs bare mj_step on identical physics: same model, state and tendon forces.
+def bench_step(scene: str, pneumatics_model: str = DEFAULT_PNEUMATICS_MODEL, periods: int = 4,
+               pairs: int = 150) -> None:
+    """Driver step vs bare mj_step on the same physics: same model, states and tendon forces.
 
-    The driver holds closed valves (constant pressures), the bare loop applies the
-    same forces as a constant ctrl, so both integrate the same trajectory and the
-    difference is the driver's own overhead (pneumatics, ctrl copy, checks).
+    The driver holds closed valves. The bare loop starts each pair from the driver's state
+    and holds its forces: as a constant ctrl (first-order law: the very same trajectory) or
+    as the activations, the pressures, that closed valves keep (chamber law: the same compiled
+    actuators, without the compression). Under the chamber law the driver's forces follow the
+    pose, so a bare loop left to itself drifts to other states, with other numbers of active
+    constraints and other costs; started afresh from the driver's state each pair, it stays
+    within 0.2 s of it. The difference is the driver's own overhead (pneumatics, ctrl copy,
+    checks). The chamber law's update runs in full with closed valves too: its cost does not
+    depend on the commands.
 
     Timed as `pairs` interleaved pairs of short blocks (`periods` control periods of
     the driver, then as many bare steps), each pair giving one ratio: on a noisy
@@ -43,19 +52,24 @@ def bench_step(scene: str, periods: int = 40, pairs: int = 15) -> None:
     the pairs, with its quartiles, and the per-step times are the medians too.
     """
     driver = MujocoDriver()
-    driver.configure(DriverConfig(scene=scenes.scene_config(scene)))
+    driver.configure(DriverConfig(scene=scenes.scene_config(scene),
+                                  pneumatics=PneumaticsConfig(model=pneumatics_model)))
     driver.activate()
     m = driver.hand.model
     bare = mujoco.MjData(m)
     spec = mujoco.mjtState.mjSTATE_PHYSICS
     state = np.empty(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, driver.data, state, spec)
-    mujoco.mj_setState(m, bare, state, spec)
-    bare.ctrl[driver.hand.actuator_ids] = driver.pneumatics.force_n()
+    forces = driver.pneumatics.force_n()
     n = STEPS_PER_PERIOD
     zero = np.zeros(40)
     t_driver, t_bare = [], []
-    for _ in range(pairs + 1):  # the first pair warms up and is dropped
+    for _ in range(pairs + 10):  # the first ten pairs warm up and are dropped
+        mujoco.mj_getState(m, driver.data, state, spec)
+        mujoco.mj_setState(m, bare, state, spec)
+        if driver.pneumatics.follows_stroke:  # ctrl: the valves' targets; act (in the state): the pressures
+            bare.ctrl[:] = driver.data.ctrl
+        else:  # ctrl: the tendon forces
+            bare.ctrl[driver.hand.actuator_ids] = forces
         t0 = time.perf_counter()
         for _ in range(periods):
             driver.write(zero)
@@ -65,14 +79,15 @@ def bench_step(scene: str, periods: int = 40, pairs: int = 15) -> None:
         for _ in range(periods * n):
             mujoco.mj_step(m, bare)
         t_bare.append((time.perf_counter() - t0) / (periods * n))
-    td, tb = np.array(t_driver[1:]), np.array(t_bare[1:])
+    td, tb = np.array(t_driver[10:]), np.array(t_bare[10:])
     q1, ratio, q3 = np.percentile(td / tb, [25, 50, 75])
     reads = 200
     t0 = time.perf_counter()
     for _ in range(reads):
         driver.read()
     t_read = (time.perf_counter() - t0) / reads
-    print(f"[step] {scene:12s} driver {np.median(td) * 1e3:.4f} ms/step, bare mj_step {np.median(tb) * 1e3:.4f} "
+    law = "" if pneumatics_model == DEFAULT_PNEUMATICS_MODEL else f" {pneumatics_model}"
+    print(f"[step{law}] {scene:12s} driver {np.median(td) * 1e3:.4f} ms/step, bare mj_step {np.median(tb) * 1e3:.4f} "
           f"ms/step, ratio {ratio:.2f} (median of {pairs} interleaved pairs, quartiles {q1:.2f}-{q3:.2f}); "
           f"read() {t_read * 1e3:.3f} ms/frame; one 50 ms period {(np.median(td) * n + t_read) * 1e3:.2f} ms")
 
@@ -182,8 +197,10 @@ def bench_realtime(seconds: float = 5.0) -> None:
 
 
 def main() -> None:
+    others = [m for m in PNEUMATICS_MODELS if m != DEFAULT_PNEUMATICS_MODEL]
     for scene in scenes.SCENES:
-        bench_step(scene)
+        for pneumatics_model in (DEFAULT_PNEUMATICS_MODEL, *others):
+            bench_step(scene, pneumatics_model)
     bench_lockstep()
     bench_realtime()
 

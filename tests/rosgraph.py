@@ -54,7 +54,11 @@ def allocate_module_domain_id() -> int:
 
 
 def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment for a node process in `domain_id`, with the venv's ament index."""
+    """Environment for a node process in `domain_id`, with the venv's ament index.
+
+    A PYTHONPATH in `extra` goes before the test process's own, not in its place: the node
+    finds the test's modules and runs the same code as the test (a worktree's, say).
+    """
     env = dict(os.environ)
     env.update(
         ROS_DOMAIN_ID=str(domain_id),
@@ -66,7 +70,10 @@ def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str,
     env.pop("ROS_LOCALHOST_ONLY", None)
     env["PATH"] = f"{VENV / 'bin'}:{env.get('PATH', '')}"
     if extra:
+        inherited = env.get("PYTHONPATH", "")
         env.update(extra)
+        if "PYTHONPATH" in extra and inherited:
+            env["PYTHONPATH"] = f"{extra['PYTHONPATH']}{os.pathsep}{inherited}"
     return env
 
 

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>adroit_msgs_py</exec_depend>
+  <exec_depend>adroit_interfaces</exec_depend>
   <exec_depend>adroit_sim_node</exec_depend>
   <exec_depend>adroit_policy_node</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>adroit_msgs_py</exec_depend>
+  <exec_depend>adroit_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -32,12 +32,41 @@ def test_joint_groups_round_trip(group, data, stamp):
             assert got is None
 
 
+@pytest.mark.parametrize("group", [sensors.JOINTS, sensors.CYLINDERS, sensors.TACTILE, sensors.GLOVE])
+@settings(max_examples=25, deadline=None)
+@given(data=st.data())
+def test_joint_groups_match_values_by_name_in_any_order(group, data):
+    values = {f: data.draw(vectors(len(group.names))) for f in group.fields}
+    msg = group.to_msg(7, **values)
+    perm = np.array(data.draw(st.permutations(range(len(group.names)))))
+    msg.name = [group.names[i] for i in perm]
+    for field in group.fields:
+        setattr(msg, field, values[field][perm].tolist())
+    reading = group.from_msg(msg)
+    for field in group.fields:
+        np.testing.assert_array_equal(getattr(reading, field), values[field])  # back in the group's order
+    assert group.from_msg(msg).stamp_ns == 7  # the cached permutation gives the same
+
+
+def test_joint_group_refuses_missing_unknown_and_repeated_names_naming_them():
+    base = sensors.JOINTS.to_msg(1, position=np.zeros(24), velocity=np.zeros(24), effort=None)
+    cases = {
+        "missing ['WRJ1']; unknown ['XXJ9']": ["XXJ9", *base.name[1:]],
+        "missing ['WRJ1']; repeated ['WRJ0']": ["WRJ0", *base.name[1:]],
+        "expected 24 names, got 25 (any order, each once): unknown ['extra']": [*base.name, "extra"],
+        "expected 24 names, got 23 (any order, each once): missing ['THJ0']": base.name[:-1],
+    }
+    for message, names_ in cases.items():
+        msg = sensors.JOINTS.to_msg(1, position=np.zeros(24), velocity=np.zeros(24), effort=None)
+        msg.name = list(reversed(names_)) if len(names_) == 24 else names_
+        with pytest.raises(ValueError) as err:
+            sensors.JOINTS.from_msg(msg)
+        assert str(err.value).startswith("joint_states.name: ") and message in str(err.value), str(err.value)
+
+
 def test_joint_group_refuses_mismatched_names_sizes_and_nan():
     msg = sensors.JOINTS.to_msg(1, position=np.zeros(24), velocity=np.zeros(24), effort=np.zeros(24))
-    msg.name = list(reversed(msg.name))
-    with pytest.raises(ValueError, match=r"joint_states.name\[0\]: expected 'WRJ1', got 'THJ0'"):
-        sensors.JOINTS.from_msg(msg)
-    msg.name = msg.name[:3]
+    msg.name = list(reversed(msg.name))[:3]
     with pytest.raises(ValueError, match="expected 24 names, got 3"):
         sensors.JOINTS.from_msg(msg)
     msg = sensors.CYLINDERS.to_msg(1, position=np.zeros(40), velocity=np.zeros(40), effort=np.zeros(40))

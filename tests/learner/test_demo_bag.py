@@ -184,15 +184,17 @@ def test_recording_round_trips_through_mcap_and_loader(ros_node, domain_id, tmp_
 
 
 def check_topic(record, topic, frames) -> None:
-    """Type, stamps (publish time = header stamp) and values of one recorded topic."""
+    """Type, stamps (publish time = the send time, on the wall clock, on every topic) and values
+    of one recorded topic."""
     assert record.type_name == topic.type_name
     assert np.all(np.diff(record.log_ns) >= 0)
+    sent_to_received = record.log_ns - record.publish_ns
+    assert np.all((sent_to_received >= 0) & (sent_to_received < 5 * 10**9)), record.name
     for k, msg in enumerate(record.messages):
         assert type(msg) is topic.msg_type
         stamp, values = decoded(topic, msg)
         if stamp is not None:
             assert stamp == T0_NS + k * FRAME_NS
-            assert record.publish_ns[k] == stamp
         for key, expected in frames[k][topic.name][1].items():
             np.testing.assert_allclose(values[key], expected, rtol=0, atol=1e-15, err_msg=topic.name)
 
@@ -367,11 +369,11 @@ def test_bag_without_required_topics_is_refused(tmp_path):
 def test_message_breaking_the_contract_is_refused(tmp_path):
     frames = [frame(k) for k in range(3)]
     bad = sensors.JOINTS.to_msg(T0_NS + FRAME_NS, **frames[1]["joint_states"][1])
-    bad.name = list(reversed(bad.name))
+    bad.name = ["WRJ0"] + list(bad.name[1:])  # WRJ1 missing, WRJ0 twice
     frames[1]["joint_states"] = (bad, {})
     path = write_bag(tmp_path / "bad_names.mcap", frames, lockstep_logs(3))
-    assert refusal(load_demonstration, path) == (
-        "/adroit/joint_states message 1: joint_states.name[0]: expected 'WRJ1', got 'THJ0'")
+    message = refusal(load_demonstration, path)
+    assert message.startswith("/adroit/joint_states message 1: joint_states.name") and "WRJ1" in message
 
 
 # --- resampling ------------------------------------------------------------------------------
@@ -543,3 +545,162 @@ def test_a_scripted_recording_refuses_an_impossible_heading_or_an_existing_file(
     with pytest.raises(ValueError, match="exists; choose another --out$"):
         demo_record.run(record_args("--out", str(out), "--operator", "scripted"))
     assert not (tmp_path / "demo_logs").exists()
+
+
+# --- rosbag2 directories, topics not needed, declared sizes -----------------------------------
+
+
+def as_rosbag2_directory(files: list[Path], directory: Path, storage: str = "mcap") -> Path:
+    """`files` moved into `directory` with the metadata.yaml ``ros2 bag record`` writes beside them."""
+    directory.mkdir()
+    info = dict(load_recording(files[0]).metadata)
+    for f in files:
+        f.rename(directory / f.name)
+    info.update(storage_identifier=storage, relative_file_paths=[f.name for f in files])
+    (directory / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}))
+    return directory
+
+
+def test_a_rosbag2_directory_loads_as_its_file_does_split_or_not(tmp_path, good_bag):
+    n = 6
+    frames, logs = [frame(k) for k in range(n)], lockstep_logs(n)
+    one = as_rosbag2_directory([write_bag(tmp_path / "one_0.mcap", frames, logs)], tmp_path / "one")
+    split = as_rosbag2_directory([write_bag(tmp_path / "split_0.mcap", frames[:3], logs[:3]),
+                                  write_bag(tmp_path / "split_1.mcap", frames[3:], logs[3:])], tmp_path / "split")
+    reference = load_demonstration(good_bag)
+    for directory in (one, split):
+        demo = load_demonstration(directory)
+        assert demo.source == str(directory) and demo.counts == reference.counts
+        np.testing.assert_array_equal(demo.x, reference.x)
+        np.testing.assert_array_equal(demo.u, reference.u)
+    assert np.all(np.diff(load_recording(split).topic(resolve(NS, "joint_states")).log_ns) > 0)
+
+
+def test_a_directory_that_is_not_a_rosbag2_mcap_bag_is_refused(tmp_path):
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    assert refusal(load_demonstration, bare) == "a directory without metadata.yaml: not a rosbag2 recording"
+    n = 3
+    sqlite = as_rosbag2_directory([write_bag(tmp_path / "s_0.mcap", [frame(k) for k in range(n)],
+                                             lockstep_logs(n))], tmp_path / "sqlite", storage="sqlite3")
+    assert refusal(load_demonstration, sqlite) == (
+        "rosbag2 storage 'sqlite3', expected 'mcap' (record with ros2 bag record -s mcap)")
+
+
+def write_bag_with_foreign_topics(path: Path, foreign: list[tuple[str, str, str, str]]) -> Path:
+    """A good lockstep bag plus, per (topic, type, schema encoding, message encoding), a channel
+    whose messages are 3 bytes no decoder reads; schema encoding "" registers no schema."""
+    n = 6
+    writer = BagWriter(path)
+    for t in DEMO_TOPICS:
+        writer.add_topic(resolve(NS, t.name), t.type_name)
+    raw = writer._mcap  # the foreign channels are what `ros2 bag record -a` adds, not what BagWriter writes
+    channels = []
+    for topic, type_name, schema_encoding, message_encoding in foreign:
+        schema_id = raw.register_schema(type_name, schema_encoding, b"") if schema_encoding else 0
+        channels.append(raw.register_channel(topic, message_encoding, schema_id))
+    for k, (fr, logs) in enumerate(zip([frame(k) for k in range(n)], lockstep_logs(n))):
+        for t in PUBLISH_ORDER:
+            writer.write(resolve(NS, t.name), serialize_message(fr[t.name][0]), logs[t.name], logs[t.name])
+        for channel_id in channels:
+            raw.add_message(channel_id=channel_id, log_time=logs[DEMO_TOPICS[0].name], data=b"\x00\x01\x02",
+                            publish_time=logs[DEMO_TOPICS[0].name], sequence=k)
+    writer.close()
+    return path
+
+
+def test_topics_the_loader_does_not_need_are_ignored_whatever_their_encoding(tmp_path, good_bag):
+    foreign = [("/rosout", "vendor_msgs/msg/Log", "unknown", "cdr"),
+               ("/vendor/status", "", "", "json"),
+               ("/adroit/camera", "vendor_msgs/msg/Frame", "ros2idl", "cdr")]
+    path = write_bag_with_foreign_topics(tmp_path / "all.mcap", foreign)
+    demo = load_demonstration(path)
+    np.testing.assert_array_equal(demo.x, load_demonstration(good_bag).x)
+    rec = load_recording(path, topics=lambda custom: {resolve(NS, t.name) for t in DEMO_TOPICS})
+    assert dict(rec.ignored) == {"/rosout": "vendor_msgs/msg/Log", "/vendor/status": "",
+                                 "/adroit/camera": "vendor_msgs/msg/Frame"}
+    assert set(rec.topics) == {resolve(NS, t.name) for t in DEMO_TOPICS}
+    # Read whole, the file's unreadable topics are named.
+    assert refusal(load_recording, path) in (
+        "topic '/rosout' cannot be decoded: 'vendor_msgs/msg/Log' is not installed and its recorded "
+        "schema (encoding 'unknown') carries no definition",
+        "topic '/vendor/status' is not CDR with a schema")
+
+
+def test_a_needed_topic_that_cannot_be_read_is_named(tmp_path):
+    glove = resolve(NS, demo_topics.GLOVE.name)
+    n = 3
+    for name, foreign, expected in [
+        ("unknown", (glove, "vendor_msgs/msg/Glove", "unknown", "cdr"),
+         f"topic {glove!r} cannot be decoded: 'vendor_msgs/msg/Glove' is not installed and its recorded "
+         "schema (encoding 'unknown') carries no definition"),
+        ("json", (glove, "", "", "json"), f"topic {glove!r} is not CDR with a schema"),
+    ]:
+        path = tmp_path / f"{name}.mcap"
+        write_bag(path, [frame(k) for k in range(n)], lockstep_logs(n), skip=(demo_topics.GLOVE.name,))
+        raw = tmp_path / f"{name}_raw.mcap"
+        _with_extra_channel(path, raw, foreign)
+        assert refusal(load_demonstration, raw) == expected
+
+
+def _with_extra_channel(src: Path, dst: Path, foreign: tuple[str, str, str, str]) -> None:
+    """`src` rewritten record by record with one more channel holding one undecodable message."""
+    topic, type_name, schema_encoding, message_encoding = foreign
+    with open(src, "rb") as f, open(dst, "wb") as out:
+        reader = make_reader(f)
+        writer = Writer(out)
+        writer.start(profile=reader.get_header().profile, library="test")
+        schemas, channels = {}, {}
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            if channel.id not in channels:
+                schemas.setdefault(schema.id, writer.register_schema(schema.name, schema.encoding, schema.data))
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas[schema.id], channel.metadata)
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        schema_id = writer.register_schema(type_name, schema_encoding, b"") if schema_encoding else 0
+        extra = writer.register_channel(topic, message_encoding, schema_id)
+        writer.add_message(extra, message.log_time, b"\x00\x01\x02", message.log_time)
+        writer.finish()
+
+
+def _records(data: bytes):
+    """(offset, opcode, length) of the top-level MCAP records of `data`."""
+    import struct
+    position = 8
+    while position < len(data) - 8:
+        opcode, length = struct.unpack_from("<BQ", data, position)
+        yield position, opcode, length
+        if opcode == 0x02:
+            return
+        position += 9 + length
+
+
+def test_records_declaring_more_than_the_file_or_the_cap_are_refused_before_reading(good_bag, tmp_path,
+                                                                                   monkeypatch):
+    import struct
+    import tracemalloc
+
+    from adroit_learner_node.demo import recording
+    data = good_bag.read_bytes()
+    chunk = next(offset for offset, opcode, _ in _records(data) if opcode == 0x06)
+    huge = bytearray(data)
+    struct.pack_into("<Q", huge, chunk + 9 + 16, 1 << 40)  # the chunk's declared decompressed size
+    bomb = tmp_path / "bomb.mcap"
+    bomb.write_bytes(bytes(huge))
+    tracemalloc.start()
+    try:
+        message = refusal(load_demonstration, bomb)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert message == (f"chunk at byte {chunk} declares {1 << 40} bytes decompressed, over the "
+                       f"{recording.MAX_RECORD_BYTES} byte cap on one record")
+    assert peak < 16 * 2**20
+    long = bytearray(data)
+    struct.pack_into("<Q", long, chunk + 1, 1 << 40)  # the chunk record's own length
+    past = tmp_path / "past.mcap"
+    past.write_bytes(bytes(long))
+    assert refusal(load_recording, past) == (
+        f"corrupt MCAP file (record 0x06 at byte {chunk} declares {1 << 40} bytes, past the end of the file)")
+    monkeypatch.setattr(recording, "MAX_RECORD_BYTES", 100)
+    assert refusal(load_recording, good_bag).endswith("bytes, over the 100 byte cap on one record")

@@ -11,14 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
+from adroit_learner_node.generalize.plan import condition_angles, named_conditions
+from adroit_learner_node.generalize.settings import NETWORKS, StudySettings
+from adroit_learner_node.generalize.study import Study
 from adroit_msgs_py.geometry import heading_of_rotvec
 from adroit_msgs_py.layout import HAND_OBJECT, N_CYLINDERS
 from adroit_msgs_py.payloads import LinearGaussianPolicy
 from adroit_msgs_py.policy_payloads import NearestNeighborPolicySet
-from adroit_learner_node.generalize.plan import condition_angles, named_conditions
-from adroit_learner_node.generalize.settings import NETWORKS, StudySettings
-from adroit_learner_node.generalize.study import Study
 from adroit_policy_node.nearest import NearestNeighborController
 
 LAY = HAND_OBJECT
@@ -127,9 +126,9 @@ def test_reduced_study_writes_every_artifact_and_resumes(tmp_path, monkeypatch):
 
     # start.npz is the teleop law of the demonstration, which the learning starts from, and it is
     # evaluated on the same headings and seeds as the local policy.
-    from adroit_learner_node.tasks import pickup
     from adroit_learner_node.generalize.trials import load_demo_npz
-    from adroit_policy_node.episode import COMMAND_LIMIT
+    from adroit_learner_node.tasks import pickup
+    from adroit_msgs_py.layout import COMMAND_LIMIT
 
     demo = load_demo_npz(out / "conditions" / "c00" / "demo.npz")
     law = pickup.teleop_controller(demo.glove[:settings.horizon], HAND_OBJECT, pickup.DEMO_VARIANCE)
@@ -309,7 +308,11 @@ def test_a_misspelt_key_in_the_study_file_is_refused_naming_it_and_the_file(tmp_
 
 
 def test_the_default_study_file_holds_the_settings_defaults():
-    from adroit_learner_node.generalize.settings import CONFIG_KEYS, DEFAULT_CONFIG, load_settings
+    from adroit_learner_node.generalize.settings import (
+        CONFIG_KEYS,
+        DEFAULT_CONFIG,
+        load_settings,
+    )
 
     defaults, loaded = StudySettings(out=Path("x")), load_settings(out=Path("x"))
     assert loaded == defaults and loaded.videos == defaults.videos and loaded.networks == NETWORKS

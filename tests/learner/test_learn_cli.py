@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from rosgraph import ros_env, wait_for
 
 ADROIT = Path(sys.prefix) / "bin" / "adroit"
@@ -53,9 +52,15 @@ def test_learn_lowers_the_cost_survives_kill_9_and_resumes(tmp_path, domain_id):
     assert 1 <= done_before < 4
     assert (out / "checkpoint.npz").is_file()
 
+    # A used --out without --resume, and a resume of another variant, are refused (exit 2) before
+    # any node starts and leave the directory as it was.
     refused = adroit([*args, "--no-video"], domain_id, tmp_path / "refused.log")
-    assert refused.wait(timeout=120) == 1
+    assert refused.wait(timeout=120) == 2
     assert "already holds a run; pass --resume" in (tmp_path / "refused.log").read_text()
+    other = adroit([*args, "--variant", "against", "--resume"], domain_id, tmp_path / "other.log")
+    assert other.wait(timeout=120) == 2
+    assert "variant: 'assisted' there, 'against' asked" in (tmp_path / "other.log").read_text()
+    assert len(rows(out)) == done_before
     again = adroit([*args, "--resume"], domain_id, tmp_path / "again.log")
     assert again.wait(timeout=400) == 0, (tmp_path / "again.log").read_text()[-3000:]
     final = rows(out)
@@ -70,9 +75,10 @@ def test_learn_lowers_the_cost_survives_kill_9_and_resumes(tmp_path, domain_id):
 @pytest.mark.graph
 def test_learn_attaches_to_a_running_graph(tmp_path, domain_id, launch):
     """--attach: the learner uses a sim and controller someone else started, in their namespace."""
-    from adroit_msgs_py import names
     from adroit_learner_node.learn import sim_node_parameters
     from adroit_learner_node.tasks.positioning import positioning
+
+    from adroit_msgs_py import names
 
     task = positioning()
     launch("adroit_sim_node", "sim", namespace="/lab/w0", params=sim_node_parameters(task.sim))
@@ -124,3 +130,49 @@ def test_a_value_that_begins_with_a_minus_is_a_value_not_an_option():
     assert args.headings == "-15:15:5"
     args = build_parser("learn").parse_args(["learn", "positioning", "--heading-spread", "-.5"])
     assert args.heading_spread == -0.5
+
+
+def test_the_placement_prompt_shows_each_wait_once_and_enter_confirms_only_during_one():
+    import io
+
+    from adroit_learner_node.learn import PlacementPrompt
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    said = []
+    prompt = PlacementPrompt(say=said.append, terminal=True)
+    service = "/adroit/learner/confirm_reset"
+
+    def status(waiting: str, message: str) -> DiagnosticStatus:
+        return DiagnosticStatus(name="learner: placement", message=message, values=[
+            KeyValue(key="waiting", value=waiting), KeyValue(key="service", value=service)])
+
+    prompt.read_enter(io.StringIO("\n"))  # Enter before any wait: nothing to confirm
+    assert not prompt.wanted.is_set()
+    for _ in range(3):  # republished every second while waiting: shown once
+        prompt.on_status(status("/adroit", f"place the object, then call {service}"))
+    assert prompt.service == service and len(said) == 1 and "press Enter" in said[0]
+    prompt.read_enter(io.StringIO("\n"))
+    assert prompt.wanted.is_set()
+    prompt.on_status(status("", "object placed; episodes go on"))
+    assert prompt.service is None and not prompt.wanted.is_set() and said[-1] == "object placed; episodes go on"
+
+
+CTRL_C_BOUND_S = 4.0
+"""The stop takes under 2 s on an idle machine; the bound leaves room for a loaded one."""
+
+
+@pytest.mark.graph
+def test_ctrl_c_ends_adroit_learn_and_every_node_quickly(tmp_path, domain_id):
+    import time
+
+    out = tmp_path / "run"
+    proc = adroit(["learn", "positioning", "--iterations", "30", "--no-video", "--out", str(out)], domain_id,
+                  tmp_path / "cli.log")
+    assert wait_for(lambda: rows(out), 120), (tmp_path / "cli.log").read_text()
+    started = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in its terminal sends
+    assert proc.wait(30) == 130
+    took = time.monotonic() - started
+    assert "did not stop" not in (tmp_path / "cli.log").read_text(), (tmp_path / "cli.log").read_text()
+    assert took < CTRL_C_BOUND_S, f"adroit learn took {took:.1f} s to stop"
+    assert wait_for(lambda: not processes_mentioning(str(out)), 2), "a node outlived adroit learn"

@@ -4,19 +4,19 @@ import json
 
 import numpy as np
 import pytest
-
-from adroit_msgs_py import names
-from adroit_msgs_py.payloads import LinearGaussianPolicy
 from adroit_learner_node.algorithm.config import LearnerConfig
 from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.learn import sim_node_parameters
 from adroit_learner_node.run import LearningRun, RunSettings, close_valves
 from adroit_learner_node.sample_source import EpisodeRequest, RosSampleSource
-from adroit_msgs_py import geometry
 from adroit_learner_node.tasks import make_task
 from adroit_learner_node.tasks.positioning import positioning
 from adroit_learner_node.tasks.rotation import ROTATION_ANGLE_RAD, rotation
+from adroit_msgs_py.payloads import LinearGaussianPolicy
 from adroit_policy_node.policy_files import load_policy
+from rosgraph import wait_for
+
+from adroit_msgs_py import geometry, names
 
 
 @pytest.fixture(scope="module")
@@ -146,3 +146,100 @@ def test_ros_and_in_process_sources_give_identical_samples(launch, ros_node, sho
     assert not np.array_equal(via_ros[0].states, via_ros[1].states)
     ros.close()
     local.close()
+
+
+def test_a_placement_gate_releases_every_waiting_worker_once_and_close_stops_them():
+    import threading
+
+    from adroit_learner_node.sample_source import EpisodeError, PlacementGate
+
+    seen = []
+    gate = PlacementGate(on_change=seen.append)
+    assert gate.confirm() == []  # nobody waits: nothing to release
+    results = []
+
+    def worker(ns):
+        try:
+            gate.wait(ns)
+            results.append(ns)
+        except EpisodeError as exc:
+            results.append(str(exc))
+
+    threads = [threading.Thread(target=worker, args=(ns,)) for ns in ("/a", "/b")]
+    threads[0].start()
+    assert wait_for(lambda: gate.waiting == ["/a"], 5)
+    threads[1].start()
+    assert wait_for(lambda: gate.waiting == ["/a", "/b"], 5)
+    assert gate.confirm() == ["/a", "/b"]
+    for t in threads:
+        t.join(5)
+    assert sorted(results) == ["/a", "/b"] and seen == [["/a"], ["/a", "/b"], []]
+    late = threading.Thread(target=worker, args=("/c",))
+    late.start()
+    assert wait_for(lambda: gate.waiting == ["/c"], 5)
+    gate.close()
+    late.join(5)
+    assert results[-1] == "/c: stopped while waiting for the object to be placed"
+
+
+@pytest.mark.graph
+def test_after_a_homing_reset_the_learner_waits_for_the_person_and_goes_on_when_called(domain_id, ros_node):
+    """The learner node's ~/confirm_reset and placement status, with a test double of the sim's reset."""
+    import threading
+
+    import rclpy
+    from adroit_learner_node.learner_node import LearnerNode
+    from adroit_learner_node.sample_source import RosWorker
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.executors import MultiThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    from adroit_msgs_py import qos
+
+    method = {"value": "homing"}
+
+    def on_reset(request, response):
+        response.success = True
+        response.message = json.dumps({"stamp_ns": 1, "method": method["value"], "settled": True,
+                                       "max_joint_error_rad": 0.01})
+        return response
+
+    ros_node.node.create_service(Trigger, names.RESET, on_reset)
+    diagnostics = ros_node.collect(DiagnosticArray, names.DIAGNOSTICS, qos.DIAGNOSTICS)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    learner = LearnerNode(context=context, namespace=names.DEFAULT_NAMESPACE)
+    executor = MultiThreadedExecutor(num_threads=2, context=context)
+    executor.add_node(learner)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        worker = RosWorker(learner, names.DEFAULT_NAMESPACE, timeout_s=20, placement=learner.placement)
+        assert worker._reset.wait_for_service(timeout_sec=20)
+        answers = []
+        waiting = threading.Thread(target=lambda: answers.append(worker.reset()))
+        waiting.start()
+        service = "/adroit/learner/confirm_reset"
+
+        def placement(level):
+            return [s for a in diagnostics for s in a.status if s.name == "learner: placement" and s.level == level]
+
+        assert wait_for(lambda: placement(DiagnosticStatus.WARN), 10)
+        status = placement(DiagnosticStatus.WARN)[-1]
+        assert "place the object" in status.message and service in status.message
+        assert waiting.is_alive() and answers == []
+        confirmed = ros_node.call(Trigger, service)
+        assert confirmed.success and "/adroit" in confirmed.message
+        waiting.join(10)
+        assert answers[0]["method"] == "homing"
+        assert wait_for(lambda: placement(DiagnosticStatus.OK), 10)
+        assert not ros_node.call(Trigger, service).success  # nothing waits now
+        method["value"] = "driver"  # a hand that resets itself: no wait
+        assert worker.reset()["method"] == "driver"
+        method["value"] = "homing"  # a task without an object: no gate, no wait
+        assert RosWorker(learner, names.DEFAULT_NAMESPACE, timeout_s=20).reset()["method"] == "homing"
+    finally:
+        learner.placement.close()
+        executor.shutdown()
+        learner.destroy_node()
+        rclpy.try_shutdown(context=context)

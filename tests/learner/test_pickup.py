@@ -10,11 +10,10 @@ import sys
 
 import numpy as np
 import pytest
-
-from adroit_msgs_py.layout import HAND_OBJECT
-from adroit_learner_node.tasks import pickup
 from adroit_learner_node.demo.library import load_library
 from adroit_learner_node.demo.operator import demonstrate
+from adroit_learner_node.tasks import pickup
+from adroit_msgs_py.layout import HAND_OBJECT
 
 LAY = HAND_OBJECT
 
@@ -122,9 +121,15 @@ def test_the_strategy_library_reads_back_what_it_writes_and_refuses_a_bad_entry_
     import re
 
     import yaml
-
-    from adroit_learner_node.demo.library import (LIBRARY_PATH, Floor, LibraryEntry, dump_library, load_library,
-                                                  parse_library, with_entry)
+    from adroit_learner_node.demo.library import (
+        LIBRARY_PATH,
+        Floor,
+        LibraryEntry,
+        dump_library,
+        load_library,
+        parse_library,
+        with_entry,
+    )
     from adroit_learner_node.demo.operator import FRONT, STRATEGIES
 
     entries = load_library()
@@ -197,9 +202,10 @@ def test_short_learning_from_the_demonstration_raises_the_lift(demo0, tmp_path):
 
 
 def test_evaluation_is_deterministic_for_a_seed(demo0, tmp_path):
-    from adroit_learner_node import evaluate
     from adroit_learner_node.demo.replay import replay_policy
     from adroit_policy_node.policy_files import save_policy
+
+    from adroit_learner_node import evaluate
 
     path = save_policy(tmp_path / "replay.npz", replay_policy(demo0))
     trials = evaluate.make_trials(evaluate.random_angles(2, (-15.0, 15.0), seed=3), 2, seed=3)
@@ -220,8 +226,8 @@ def test_scripted_recording_through_the_lockstep_graph_is_the_in_process_demonst
     angles, or a command placed one frame off, would change u from there on."""
     from adroit_learner_node.demo.loader import load_demonstration
     from adroit_learner_node.demo.recording import load_recording
-    from adroit_learner_node.demo.topics import TIMING_KEY
     from adroit_learner_node.demo.replay import load_demo
+    from adroit_learner_node.demo.topics import TIMING_KEY
 
     out = tmp_path / "demo.mcap"
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
@@ -294,8 +300,8 @@ def test_coordinate_search_climbs_a_known_separable_score_one_parameter_at_a_tim
     refused."""
     import dataclasses
 
-    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT
+    from adroit_learner_node.demo.practice import search
 
     names = ("lift", "curl_mcp", "turn2")
     target = {k: getattr(FRONT, k) + 1.5 * search.STEP[k] for k in names}
@@ -327,8 +333,8 @@ def test_coordinate_search_keeps_a_move_only_if_the_confirming_score_agrees():
     refused and the search goes on from the current strategy, while a move both scores reward
     (`curl_mcp`) is kept; every confirmation is reported, and the confirming score is computed
     only for the start and for winning candidates."""
-    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT
+    from adroit_learner_node.demo.practice import search
 
     names = ("lift", "curl_mcp")
     target = FRONT.curl_mcp + search.STEP["curl_mcp"]
@@ -362,8 +368,8 @@ def test_coordinate_search_does_not_score_a_candidate_that_plays_as_the_current_
     (`alike=None`) every candidate is scored, as before it."""
     import dataclasses
 
-    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT
+    from adroit_learner_node.demo.practice import search
 
     rolled = dataclasses.replace(FRONT, roll=-0.3)
     assert search.plays_alike(FRONT, dataclasses.replace(FRONT, roll_start_s=4.0, roll_s=0.8, turn_s=0.5))
@@ -434,8 +440,8 @@ def test_cma_search_finds_the_optimum_of_a_known_quadratic_within_the_bounds():
     point stays within `BOUNDS`."""
     import dataclasses
 
-    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT, STRATEGIES
+    from adroit_learner_node.demo.practice import search
 
     for _, s in STRATEGIES:
         np.testing.assert_allclose(dataclasses.astuple(search.from_vector(search.to_vector(s))),
@@ -458,7 +464,13 @@ def test_practice_writes_its_strategy_and_a_later_search_starts_from_it(tmp_path
     replaces only the one at its heading, and a bad file is refused by name."""
     import re
 
-    from adroit_learner_node.demo.library import LIBRARY_PATH, Floor, LibraryEntry, dump_library, load_library
+    from adroit_learner_node.demo.library import (
+        LIBRARY_PATH,
+        Floor,
+        LibraryEntry,
+        dump_library,
+        load_library,
+    )
     from adroit_learner_node.demo.operator import FRONT, STRATEGIES
     from adroit_learner_node.demo.practice import cli, rehearse, search
 
@@ -519,14 +531,14 @@ def test_the_held_score_counts_alignment_only_for_a_tube_held_up():
 def test_the_teleop_controller_reproduces_the_demonstration_and_keeps_its_feedback(demo0):
     """K x_t + k_t is the teleop command at every demonstrated state (so at the demonstration it
     is the paper's initialization), and it reacts to a state away from it."""
-    from adroit_policy_node.teleop import TeleopMapping
+    from adroit_sim_node.joint_servo import JointServo
     from adroit_sim_node.model import tendon_jacobian
 
     T = demo0.T
     ctrl = pickup.teleop_controller(demo0.glove[:T], LAY, 1e-5)
     mean = np.einsum("tij,tj->ti", ctrl.K, demo0.x[:T]) + ctrl.k
     np.testing.assert_allclose(np.clip(mean, -1, 1), demo0.u, atol=1e-12)
-    mapping = TeleopMapping(tendon_jacobian())
+    mapping = JointServo(tendon_jacobian())
     moved = demo0.x[40].copy()
     moved[LAY.slice("q")] += 0.05
     q, qdot = moved[LAY.slice("q")], moved[LAY.slice("qdot")]
@@ -544,8 +556,8 @@ def test_a_turn_moves_the_wrist_after_the_grasp_and_practice_keeps_it_within_the
     wrist's final target within WRJ1's limits."""
     import dataclasses
 
-    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT, STRATEGIES, ScriptedOperator
+    from adroit_learner_node.demo.practice import search
     from adroit_msgs_py.layout import JOINT_LIMITS, JOINT_NAMES
 
     wr = JOINT_NAMES.index("WRJ1")
@@ -579,8 +591,12 @@ def test_a_regrasp_reopens_and_closes_the_fingers_and_is_none_by_default():
     none; practice keeps the second closing after the reopening."""
     import dataclasses
 
+    from adroit_learner_node.demo.operator import (
+        DEMO_DURATION_S,
+        FRONT,
+        ScriptedOperator,
+    )
     from adroit_learner_node.demo.practice import search
-    from adroit_learner_node.demo.operator import DEMO_DURATION_S, FRONT, ScriptedOperator
     from adroit_msgs_py.layout import JOINT_NAMES
 
     assert FRONT.regrasp_start_s == FRONT.close_start_s == DEMO_DURATION_S and FRONT.turn2 == 0.0
@@ -613,8 +629,8 @@ def test_a_finger_gait_curls_the_fingers_one_after_another_and_is_none_by_defaul
     there is none (all four fingers together)."""
     import dataclasses
 
-    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT, GAIT_RANK, ScriptedOperator
+    from adroit_learner_node.demo.practice import search
     from adroit_msgs_py.layout import JOINT_NAMES
 
     assert FRONT.gait_tilt == FRONT.gait_stagger_s == 0.0
@@ -652,8 +668,8 @@ def test_a_roll_turns_the_fingers_targets_against_each_other_after_the_grasp_and
     the roll's end within `ROLL_END_S`."""
     import dataclasses
 
-    from adroit_learner_node.demo.practice import search
     from adroit_learner_node.demo.operator import FRONT, GAIT_RANK, ScriptedOperator
+    from adroit_learner_node.demo.practice import search
     from adroit_msgs_py.layout import JOINT_NAMES
 
     assert FRONT.roll == 0.0
@@ -683,7 +699,12 @@ def test_a_roll_turns_the_fingers_targets_against_each_other_after_the_grasp_and
 def test_a_stopped_search_keeps_its_best_so_far(tmp_path):
     """``--out`` is written at every new best: a search called back with each improvement leaves
     the last one on disk, whole, and the library entry ``--out`` holds is the search's best."""
-    from adroit_learner_node.demo.library import Floor, LibraryEntry, dump_library, load_library
+    from adroit_learner_node.demo.library import (
+        Floor,
+        LibraryEntry,
+        dump_library,
+        load_library,
+    )
     from adroit_learner_node.demo.operator import FRONT, STRATEGIES
     from adroit_learner_node.demo.practice import rehearse, search
 

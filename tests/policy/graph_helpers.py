@@ -2,23 +2,22 @@
 
 from __future__ import annotations
 
-import json
 import threading
 
 import numpy as np
-from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
-from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.parameter import Parameter, parameter_value_to_python
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import Trigger
-
-from adroit_msgs_py import names, qos, sensors
 from adroit_msgs_py.geometry import rotvec_to_quat
 from adroit_msgs_py.layout import N_CYLINDERS, N_JOINTS, N_TOUCH
 from adroit_msgs_py.stamps import NS_PER_S
 from adroit_msgs_py.timing import CONTROL_PERIOD_S
+from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rosgraph import allocate_module_domain_id, wait_for
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from adroit_policy_node.episode_action import EpisodeGoal, episode_client
+
+from adroit_msgs_py import names, qos, sensors
 
 PERIOD_NS = round(CONTROL_PERIOD_S * NS_PER_S)
 
@@ -58,23 +57,28 @@ def get_param(ros_node, node_name: str, name: str):
     return parameter_value_to_python(response.values[0])
 
 
-def run_episode(ros_node, timeout: float = 60.0) -> tuple[bool, dict]:
-    response = call(ros_node, Trigger, names.RUN_EPISODE, Trigger.Request(), timeout)
-    return response.success, json.loads(response.message)
-
-
-def start_episode(ros_node):
-    """Call run_episode without waiting (on its own client); returns the future."""
-    key = (id(ros_node), "start:" + names.RUN_EPISODE)
+def _episode_client(ros_node):
+    key = (id(ros_node), "action:" + names.RUN_EPISODE)
     if key not in _clients:
-        _clients[key] = ros_node.node.create_client(Trigger, names.RUN_EPISODE)
-        assert _clients[key].wait_for_service(timeout_sec=20.0)
-    return _clients[key].call_async(Trigger.Request())
+        _clients[key] = episode_client(ros_node.node)
+        assert _clients[key].wait_for_server(timeout_sec=20.0), f"action {names.RUN_EPISODE} not available"
+    return _clients[key]
 
 
-def answer(future) -> tuple[bool, dict]:
-    response = future.result()
-    return response.success, json.loads(response.message)
+def run_episode(ros_node, timeout: float = 60.0, policy_version: int = -1) -> tuple[bool, dict]:
+    """Send a run_episode goal and wait for its result: (success, summary)."""
+    goal = start_episode(ros_node, policy_version)
+    assert wait_for(goal.done, timeout), f"run_episode gave no result in {timeout} s"
+    return goal.result()
+
+
+def start_episode(ros_node, policy_version: int = -1) -> EpisodeGoal:
+    """Send a run_episode goal without waiting; poll `done()`, then `answer(goal)`."""
+    return EpisodeGoal(_episode_client(ros_node), policy_version)
+
+
+def answer(goal: EpisodeGoal) -> tuple[bool, dict]:
+    return goal.result()
 
 
 def latest_status(diagnostics: list, node_name: str) -> dict[str, str] | None:
@@ -111,12 +115,14 @@ class ScriptedSim:
     Frame k carries state values drawn from a seeded generator, so a test can
     compare what the controller recorded with what was sent. `corrupt` makes
     the next frame's joint_states malformed (the controller must drop it).
+    `bare`: a hand without touch and joint effort (no tactile_states, empty effort).
     """
 
-    def __init__(self, ros_node, seed: int = 0, object_layout: bool = True):
+    def __init__(self, ros_node, seed: int = 0, object_layout: bool = True, bare: bool = False):
         node = ros_node.node
         self.rng = np.random.default_rng(seed)
         self.object_layout = object_layout
+        self.bare = bare
         self.stamp_ns = 0
         self.lock = threading.RLock()
         self.commands: list[np.ndarray] = []
@@ -133,7 +139,10 @@ class ScriptedSim:
         node.create_subscription(Float64MultiArray, names.VALVE_COMMANDS, self._on_command, qos.LOCKSTEP)
 
     def wait_matched(self, timeout: float = 20.0) -> bool:
-        return wait_for(lambda: all(p.get_subscription_count() > 0 for p in self.pubs.values()), timeout)
+        sent = [names.JOINT_STATES, names.CYLINDER_STATES] + ([] if self.bare else [names.TACTILE_STATES])
+        sent += [names.MOCAP_MARKERS, names.MOCAP_OBJECT_POSE, names.MOCAP_OBJECT_TWIST] if self.object_layout else []
+        pubs = [self.pubs[s] for s in sent]
+        return wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout)
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         with self.lock:
@@ -155,12 +164,14 @@ class ScriptedSim:
         msgs = {
             names.JOINT_STATES: sensors.JOINTS.to_msg(stamp, position=rng.uniform(-0.2, 0.5, N_JOINTS),
                                                       velocity=rng.normal(0, 0.1, N_JOINTS),
-                                                      effort=rng.normal(0, 0.01, N_JOINTS)),
+                                                      effort=None if self.bare else rng.normal(0, 0.01, N_JOINTS)),
             names.CYLINDER_STATES: sensors.CYLINDERS.to_msg(stamp, position=rng.uniform(50, 300, N_CYLINDERS),
                                                             velocity=rng.normal(0, 10, N_CYLINDERS),
                                                             effort=rng.uniform(0, 40, N_CYLINDERS)),
             names.TACTILE_STATES: sensors.TACTILE.to_msg(stamp, effort=rng.uniform(0, 2, N_TOUCH)),
         }
+        if self.bare:
+            del msgs[names.TACTILE_STATES]
         if self.object_layout:
             msgs[names.MOCAP_MARKERS] = sensors.markers_to_msg(stamp, rng.normal(0, 0.1, (2, 3)))
             msgs[names.MOCAP_OBJECT_POSE] = sensors.pose_to_msg(stamp, rng.normal(0, 0.1, 3),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+import tracemalloc
 import zipfile
 
 import numpy as np
@@ -15,6 +17,7 @@ from adroit_msgs_py.policy_payloads import (
     NeuralNetworkPolicy,
     decode_policy,
 )
+from adroit_policy_node import policy_files
 from adroit_policy_node.policy_files import PolicyFileError, load_policy, save_policy
 from policy_factories import random_lg, random_nn, random_set
 
@@ -204,3 +207,81 @@ def test_a_policy_set_file_with_the_earlier_schema_spelling_still_loads(suffix, 
     if suffix == ".npz":
         with np.load(path, allow_pickle=False) as data:
             assert str(data["__schema__"]) == "NearestNeighborPolicySet/1"
+
+
+# --- sizes checked before allocating ---------------------------------------------------------
+
+
+def _npz_with_member(src, dst, name: str, member: bytes) -> None:
+    """`src`'s entries (a real policy file) plus `name` (.npy bytes written as they are, stored)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for info in zin.infolist():
+            if info.filename != f"{name}.npy":
+                zout.writestr(info, zin.read(info))
+        zout.writestr(f"{name}.npy", member)
+
+
+def _npy_header(shape: tuple, dtype=np.float64) -> bytes:
+    import io
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)),
+                                               "fortran_order": False, "shape": shape})
+    return buf.getvalue()
+
+
+def test_an_npz_declaring_a_huge_array_is_refused_before_allocating_it(tmp_path):
+    good = save_policy(tmp_path / "good.npz", make("lg"))
+    bad = tmp_path / "huge.npz"
+    # 1.6 MB on disk, a header declaring 200 M float64 (1.6 GB): np.load would allocate all of it.
+    _npz_with_member(good, bad, "K", _npy_header((200_000_000,)) + bytes(1_600_000))
+    tracemalloc.start()
+    start = time.monotonic()
+    try:
+        with pytest.raises(PolicyFileError) as err:
+            load_policy(bad)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert time.monotonic() - start < 2.0
+    assert peak < 16 * 2**20, f"peak {peak} bytes"
+    assert str(err.value) == (f"{bad}: array 'K' declares shape (200000000,) float64, 1600000000 bytes (1.6 GB), "
+                              "over the 268435456 bytes (256 MiB) cap per array")
+
+
+def test_an_npz_whose_arrays_are_too_many_or_cut_short_is_refused_by_name(tmp_path, monkeypatch):
+    good = save_policy(tmp_path / "good.npz", make("lg"))
+    short = tmp_path / "short.npz"
+    _npz_with_member(good, short, "k", _npy_header((6, 40)) + bytes(100))
+    with pytest.raises(PolicyFileError, match=r"array 'k' declares 1920 bytes, its entry holds 100 bytes"):
+        load_policy(short)
+    ints = tmp_path / "ints.npz"
+    _npz_with_member(good, ints, "__format__", _npy_header((), np.int64) + bytes(8))
+    with pytest.raises(PolicyFileError, match="entry '__format__' has dtype int64, expected a string"):
+        load_policy(ints)
+    zeros = tmp_path / "zeros.npz"  # a few KiB on disk, 3.2 MB declared
+    np.savez_compressed(zeros, __format__=np.array(policy_files.FILE_FORMAT), __schema__=np.array("x"),
+                        __meta__=np.array([], dtype=str), K=np.zeros((400, 1000)))
+    monkeypatch.setattr(policy_files, "MAX_FILE_BYTES", 2**20)
+    with pytest.raises(PolicyFileError, match=r"arrays declaring 3200\d+ bytes \(3 MiB\) in all, over the 1048576 bytes"):
+        load_policy(zeros)
+
+
+def test_a_file_over_the_cap_is_refused_unread(tmp_path, monkeypatch):
+    path = save_policy(tmp_path / "p.npz", make("lg"))
+    monkeypatch.setattr(policy_files, "MAX_FILE_BYTES", 1000)
+    with pytest.raises(PolicyFileError, match=rf"{path}: \d+ bytes, over the 1000 bytes cap on policy files"):
+        load_policy(path)
+
+
+def test_a_pt_file_is_checked_before_and_after_torch_load(tmp_path, monkeypatch):
+    path = save_policy(tmp_path / "p.pt", make("nn"))
+    monkeypatch.setattr(policy_files, "MAX_ARRAY_BYTES", 1000)
+    with pytest.raises(PolicyFileError, match=r"entry '.*/data/\d+' declares \d+ bytes, over the 1000 bytes cap"):
+        load_policy(path)
+    monkeypatch.undo()
+    sparse = tmp_path / "sparse.pt"
+    content = torch.load(path, weights_only=True)
+    content["arrays"]["W0"] = content["arrays"]["W0"].to_sparse()
+    torch.save(content, sparse)
+    with pytest.raises(PolicyFileError, match="array 'W0' is a torch.sparse_coo tensor, expected a dense tensor"):
+        load_policy(sparse)

@@ -15,6 +15,7 @@ from adroit_msgs_py import names, qos
 from adroit_msgs_py.sensors import to_double_array
 from adroit_msgs_py.layout import HAND_OBJECT
 from adroit_msgs_py.payloads import Sample
+from adroit_policy_node.episode_action import CANCELED
 from adroit_policy_node.noise import smoothed_noise
 from graph_helpers import (
     module_domain_id,
@@ -253,3 +254,29 @@ def test_policy_version_parameter_is_not_writable_by_clients(graph):
     assert not result.successful and "set by the node" in result.reason
     result = set_params(ros, "policy", {names.PARAM_EPISODE_TICKS: 0})[0]
     assert not result.successful
+
+
+def test_run_episode_is_an_action_with_feedback_cancel_and_a_version_check(graph):
+    ros, sim, *_ = graph
+    send_policy(graph, random_lg(np.random.default_rng(19), T, HAND_OBJECT.dim, version=13))
+    # A goal for a version that is not active is aborted at once, with the reason.
+    ok, summary = run_episode(ros, policy_version=12)
+    assert not ok and "policy version 12 is not active (active: 13)" in summary["fault"]
+    # An episode that waits for frames reports its progress and can be canceled: no sample, no fault.
+    before = status(graph)
+    sim.auto_answer = False
+    n = len(sim.commands)
+    sim.publish_frame()
+    goal = start_episode(ros, policy_version=13)
+    assert wait_for(lambda: len(sim.commands) == n + 1, 10)
+    assert wait_for(lambda: goal.feedback, 5), "no feedback while the episode ran"
+    assert goal.feedback[-1] == (1, T)
+    goal.cancel()
+    assert wait_for(goal.done, 10)
+    ok, summary = answer(goal)
+    assert not ok and summary["fault"] == CANCELED and summary["sample_id"] is None and summary["ticks"] == 1
+    after = status(graph, lambda s: s["episode_running"] == "False")
+    assert int(after["canceled"]) == int(before["canceled"]) + 1 and after["faults"] == before["faults"]
+    sim.auto_answer = True
+    ok, summary = episode(graph)  # the controller takes the next goal as usual
+    assert ok and summary["ticks"] == T, summary

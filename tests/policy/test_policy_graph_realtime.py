@@ -105,3 +105,32 @@ def test_stale_sensors_during_an_episode_end_it_with_the_safe_command(graph):
     assert wait_for(lambda: len(commands) > n + 3, 10)
     assert all(np.all(np.array(c.data) == 0.0) for c in commands[n:])
     assert "stale sensors" in latest_status(diagnostics, NODE)["last_fault"]
+
+
+def _level(diagnostics: list) -> int | None:
+    for array in reversed(diagnostics):
+        for status in array.status:
+            if status.name == NODE:
+                return status.level
+    return None
+
+
+def test_diagnostics_levels_clear_and_counters_stay_values(graph):
+    from adroit_policy_node.health import RECENT_S
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    ros, sim, _, _, diagnostics, policy_pub = graph
+    sensors = SensorStream(sim)
+    try:
+        assert fresh_sensors(diagnostics)
+        # Stale ticks happened (the start-up without sensors): a count, not a level.
+        assert wait_for(lambda: _level(diagnostics) == DiagnosticStatus.OK, RECENT_S + 5)
+        status = latest_status(diagnostics, NODE)
+        assert int(status["stale_ticks"]) > 0 and status["_message"] == "ok"
+        wrong = random_lg(np.random.default_rng(22), T, HAND.dim + 12, version=9)  # a hand_object policy
+        policy_pub.publish(wrong.to_msg())
+        assert wait_for(lambda: _level(diagnostics) == DiagnosticStatus.WARN, 10)
+        assert "refused" in latest_status(diagnostics, NODE)["_message"]
+        assert wait_for(lambda: _level(diagnostics) == DiagnosticStatus.OK, RECENT_S + 5)  # the refusal passed
+    finally:
+        sensors.stop()

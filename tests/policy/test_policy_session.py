@@ -4,18 +4,25 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from adroit_msgs_py import names
 from adroit_msgs_py.layout import HAND, N_CYLINDERS, N_JOINTS, N_TOUCH
 from adroit_msgs_py.stamps import NS_PER_S
 from adroit_msgs_py.timing import CONTROL_PERIOD_S
 from adroit_policy_node.controller import PolicyRefused
-from adroit_policy_node.episode import SAFE_COMMAND, EpisodeConfig
+from adroit_policy_node.episode import (
+    SAFE_COMMAND,
+    VENT_COMMAND,
+    EpisodeConfig,
+    summary,
+)
 from adroit_policy_node.frames import build_frame
+from adroit_policy_node.health import LEVEL_ERROR, LEVEL_OK, LEVEL_WARN, RECENT_S
 from adroit_policy_node.noise import smoothed_noise
 from adroit_policy_node.schedule import FrameSyncedSchedule
-from adroit_policy_node.session import FRESH_SEED, PolicySession, SessionOutputs, episode_config, summary
+from adroit_policy_node.episode import FRESH_SEED, episode_config
+from adroit_policy_node.session import PolicySession, SessionOutputs
 from policy_factories import random_lg
+
+from adroit_msgs_py import names
 
 T = 5
 PERIOD_NS = round(CONTROL_PERIOD_S * NS_PER_S)
@@ -152,6 +159,23 @@ def test_an_episode_is_refused_without_a_policy_while_one_runs_and_for_a_short_h
         "sample_id": None, "ticks": 0, "wall_s": 0.0, "fault": session.refusal(T)}
 
 
+def test_a_canceled_episode_ends_at_once_without_a_sample_and_is_not_a_fault():
+    session, out, clock = ready(policy=lg(version=4))
+    assert session.refusal(T, policy_version=4) is None
+    assert session.refusal(T, policy_version=3) == "refused: policy version 3 is not active (active: 4)"
+    sensors = Sensors(5)
+    sensors.send(session, clock.now)
+    episode = session.begin(quiet(), on_end=out.ended.append)
+    sensors.send(session, clock.now)
+    assert session.cancel(episode, "canceled by the client")
+    assert out.ended == [episode] and session.episode is None and out.samples == []
+    assert episode.summary(clock.now)["fault"] == "canceled by the client" and episode.ticks == 2
+    assert not session.cancel(episode, "again")  # it has ended: nothing to cancel
+    values = session.status().values
+    assert values["canceled"] == "1" and values["faults"] == "0" and session.status().level == LEVEL_OK
+    assert session.refusal(T) is None  # the next episode may start
+
+
 def test_a_policy_during_an_episode_applies_after_it_and_at_once_between_episodes():
     session, out, clock = ready(policy=lg(version=1))
     assert [c.version for c in out.activated] == [1]
@@ -172,7 +196,7 @@ def test_a_policy_during_an_episode_applies_after_it_and_at_once_between_episode
 
 
 def test_a_refused_policy_is_counted_and_the_previous_one_kept():
-    session, out, _ = ready(policy=lg(version=4))
+    session, out, clock = ready(policy=lg(version=4))
     with pytest.raises(PolicyRefused, match="state dimension 100 does not match layout 'hand'"):
         session.validate(random_lg(np.random.default_rng(0), T, 100), T)
     with pytest.raises(PolicyRefused, match=f"shorter than episode.ticks {T}"):
@@ -180,9 +204,12 @@ def test_a_refused_policy_is_counted_and_the_previous_one_kept():
     session.refuse_policy("K: non-finite values")
     assert session.controller.version == 4
     status = session.status()
-    assert status.warn and status.message == "K: non-finite values"
+    assert status.level == LEVEL_WARN and status.message == "policy refused: K: non-finite values"
     assert status.values["policies_refused"] == "1" and status.values["last_refusal"] == "K: non-finite values"
     assert ("error", "policy refused, keeping the previous one: K: non-finite values") in out.logs
+    clock.now += RECENT_S + 0.1  # the level follows current problems; the counters stay
+    status = session.status()
+    assert status.level == LEVEL_OK and status.message == "ok" and status.values["policies_refused"] == "1"
 
 
 def test_non_finite_policy_output_ends_the_episode_and_nothing_is_sent_for_it():
@@ -200,7 +227,7 @@ def test_non_finite_policy_output_ends_the_episode_and_nothing_is_sent_for_it():
     assert answer["sample_id"] is None and answer["ticks"] == 3 and answer["fault"] == episode.fault
     status = session.status()
     assert status.values["non_finite_blocked"] == "1" and status.values["faults"] == "1"
-    assert status.warn and status.message == episode.fault
+    assert status.level == LEVEL_ERROR and status.message == f"episode {episode.sample_id}: {episode.fault}"
     sensors.send(session, clock.now)  # after the episode: kept for the next one, not answered
     assert len(out.commands) == 3 and session.fresh.stamp_ns == sensors.stamp_ns
 
@@ -244,7 +271,9 @@ def test_malformed_parts_are_counted_and_their_warnings_throttled():
     clock.now += 1.0
     session.malformed(names.TACTILE_STATES, "short")
     assert out.logs[-1] == ("warning", f"dropped malformed {names.TACTILE_STATES} message: short")
-    assert session.status().warn and session.status().values[f"malformed.{names.TACTILE_STATES}"] == "1"
+    status = session.status()
+    assert status.level == LEVEL_WARN and status.message == f"dropped malformed {names.TACTILE_STATES} message: short"
+    assert status.values[f"malformed.{names.TACTILE_STATES}"] == "1"
 
 
 def test_realtime_ticks_send_the_safe_command_outside_an_episode_and_when_stale():
@@ -264,7 +293,16 @@ def test_realtime_ticks_send_the_safe_command_outside_an_episode_and_when_stale(
     session.tick()
     np.testing.assert_array_equal(out.commands[-1], SAFE_COMMAND)
     assert out.ended == [episode] and episode.fault.startswith("stale sensors:")
-    assert session.status().values["stale_streams"] == ",".join(session.streams)
+    status = session.status()
+    assert status.values["stale_streams"] == ",".join(session.streams)
+    assert status.level == LEVEL_ERROR and status.message.startswith("episode ")  # the fault, then what is stale
+    assert "; stale sensors now: ['joint_states'" in status.message
+    sensors.send(session, clock.now)
+    session.tick()
+    clock.now += RECENT_S + 0.1
+    sensors.send(session, clock.now)
+    session.tick()  # fresh again, the fault is old: nothing is wrong now
+    assert session.status().level == LEVEL_OK and session.status().values["stale_ticks"] == "2"
     assert [level for level, m in out.logs if m.startswith("stale sensors")] == ["warning"]  # throttled
 
 
@@ -289,6 +327,84 @@ def test_realtime_episode_computes_on_the_newest_frame_and_holds_the_safe_comman
     assert len(out.commands) == T + 1
     values = session.status().values
     assert values["period_p50_ms"] == f"{CONTROL_PERIOD_S * 1e3:.3f}" and "compute_p99_ms" in values
+
+
+def run_realtime_episode(session, sensors, clock, out) -> None:
+    episode = session.begin(quiet(), on_end=out.ended.append)
+    while session.episode is episode:
+        sensors.send(session, clock.now)
+        clock.now += CONTROL_PERIOD_S
+        session.tick()
+
+
+def test_realtime_valves_hold_after_an_episode_then_vent_until_the_next():
+    vent_after = {"s": 2.0}
+    session, out, clock = ready(names.TIMING_REALTIME, max_sensor_age_s=lambda: 1.0,
+                                vent_after_s=lambda: vent_after["s"])
+    sensors = Sensors(8)
+    clock.now += 100.0  # long before any episode: the start-up state holds, it never vents
+    sensors.send(session, clock.now)
+    session.tick()
+    np.testing.assert_array_equal(out.commands[-1], SAFE_COMMAND)
+    assert session.status().values["valves_between_episodes"] == "hold"
+    run_realtime_episode(session, sensors, clock, out)
+    np.testing.assert_array_equal(out.commands[-1], SAFE_COMMAND)  # the tick that recorded x_T holds
+    clock.now += 1.9
+    sensors.send(session, clock.now)
+    session.tick()
+    np.testing.assert_array_equal(out.commands[-1], SAFE_COMMAND)
+    clock.now += 0.2  # 2.1 s after the episode: vent
+    session.tick()
+    np.testing.assert_array_equal(out.commands[-1], VENT_COMMAND)
+    assert session.status().values["valves_between_episodes"] == "vent"
+    clock.now += 1.0  # stale sensors outside an episode vent too
+    session.tick()
+    assert session.stale_now and np.array_equal(out.commands[-1], VENT_COMMAND)
+    n = len(out.commands)
+    run_realtime_episode(session, sensors, clock, out)  # the next episode's commands replace the vent
+    np.testing.assert_array_equal(np.array(out.commands[n:n + T]), out.samples[-1].actions)
+    clock.now += 3.0
+    session.tick()
+    np.testing.assert_array_equal(out.commands[-1], VENT_COMMAND)
+    session.accept_policy(session.validate(lg(version=2), T))  # a client prepares an episode: hold again
+    sensors.send(session, clock.now)
+    session.tick()
+    np.testing.assert_array_equal(out.commands[-1], SAFE_COMMAND)
+    vent_after["s"] = 0.0  # read on each tick; 0 vents at once after the episode
+    run_realtime_episode(session, sensors, clock, out)
+    np.testing.assert_array_equal(out.commands[-1], VENT_COMMAND)
+
+
+def test_a_fault_holds_first_and_lockstep_sends_nothing_between_episodes():
+    session, out, clock = ready(names.TIMING_REALTIME, max_sensor_age_s=lambda: 0.1, vent_after_s=lambda: 1.0)
+    sensors = Sensors(9)
+    sensors.send(session, clock.now)
+    episode = session.begin(quiet(), on_end=out.ended.append)
+    session.tick()
+    clock.now += 0.2  # stale: the episode ends with a fault, the valves hold
+    session.tick()
+    assert episode.fault.startswith("stale sensors") and np.array_equal(out.commands[-1], SAFE_COMMAND)
+    clock.now += 1.0
+    session.tick()
+    np.testing.assert_array_equal(out.commands[-1], VENT_COMMAND)
+    lockstep, lout, lclock = ready(vent_after_s=lambda: 0.0)
+    lsensors = Sensors(10)
+    lsensors.send(lockstep, lclock.now)
+    lockstep.begin(quiet(), on_end=lout.ended.append)
+    for _ in range(T):
+        lsensors.send(lockstep, lclock.now)
+    assert len(lout.commands) == T and lout.ended
+    lclock.now += 10.0
+    lsensors.send(lockstep, lclock.now)
+    assert len(lout.commands) == T and "valves_between_episodes" not in lockstep.status().values
+
+
+def test_status_says_what_is_on_active_policy():
+    session, _, _ = ready()
+    assert session.status().values["active_policy"] == "linear_gaussian v1 (on active_policy)"
+    session._deactivate("sensor 'touch' is not measured")
+    assert session.status().values["active_policy"] == (
+        "none: dropped (sensor 'touch' is not measured); nothing on active_policy")
 
 
 def test_realtime_synced_schedule_ticks_on_complete_frames():

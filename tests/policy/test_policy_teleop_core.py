@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from adroit_msgs_py.layout import CYLINDER_NAMES, JOINT_NAMES
-from adroit_policy_node.teleop import TeleopMapping
+from adroit_sim_node.joint_servo import JointServo
 
 sim_driver = pytest.importorskip("adroit_sim_node.driver", reason="the sim package provides the hand model")
 
@@ -28,23 +27,23 @@ def test_sign_fills_the_tendon_that_shortens_toward_the_glove_angle():
     agonist, antagonist = CYLINDER_NAMES.index("FFJ2u"), CYLINDER_NAMES.index("FFJ2d")
     j = JOINT_NAMES.index("FFJ2")
     J[agonist, j], J[antagonist, j] = 0.01, -0.01  # agonist shortens as q decreases
-    u = TeleopMapping(J, gain=20.0, damping_s=0.0).command(np.full(24, 0.3), np.zeros(24))
+    u = JointServo(J, gain=20.0, damping_s=0.0).command(np.full(24, 0.3), np.zeros(24))
     assert u[agonist] > 0 > u[antagonist]  # toward q^c = 0: pull the agonist, vent the antagonist
     assert np.all(np.delete(u, [agonist, antagonist]) == 0)
-    np.testing.assert_array_equal(TeleopMapping(J, 1e4, 0.0).command(np.ones(24), np.zeros(24))[[agonist, antagonist]],
+    np.testing.assert_array_equal(JointServo(J, 1e4, 0.0).command(np.ones(24), np.zeros(24))[[agonist, antagonist]],
                                   [1.0, -1.0])
 
 
 def test_rejects_bad_configuration():
     with pytest.raises(ValueError, match="jacobian"):
-        TeleopMapping(np.zeros((24, 40)), 1.0)
+        JointServo(np.zeros((24, 40)), 1.0)
     with pytest.raises(ValueError, match="gain"):
-        TeleopMapping(np.zeros((40, 24)), 0.0)
+        JointServo(np.zeros((40, 24)), 0.0)
     with pytest.raises(ValueError, match="qdot: required"):
-        TeleopMapping(np.zeros((40, 24)), 1.0, 0.2).command(np.zeros(24), np.zeros(24))
+        JointServo(np.zeros((40, 24)), 1.0, 0.2).command(np.zeros(24), np.zeros(24))
 
 
-def _track(hand, mapping: TeleopMapping, joint: str, delta: float, ticks: int) -> tuple[np.ndarray, float]:
+def _track(hand, mapping: JointServo, joint: str, delta: float, ticks: int) -> tuple[np.ndarray, float]:
     driver, _, initial = hand
     driver.reset(initial)
     q0 = driver.read().q
@@ -61,11 +60,11 @@ def _track(hand, mapping: TeleopMapping, joint: str, delta: float, ticks: int) -
 
 @pytest.mark.parametrize("joint, delta", [("FFJ2", 0.5), ("MFJ2", 0.4), ("THJ4", -0.4), ("WRJ0", 0.3)])
 def test_default_mapping_drives_the_joint_to_the_glove_angle(hand, joint, delta):
-    trajectory, target = _track(hand, TeleopMapping(hand[1]), joint, delta, 40)
+    trajectory, target = _track(hand, JointServo(hand[1]), joint, delta, 40)
     assert abs(trajectory[-1] - target) < 0.1 * abs(delta)
 
 
 def test_pure_equation_2_moves_the_joint_toward_the_glove_angle(hand):
-    trajectory, target = _track(hand, TeleopMapping(hand[1], gain=20.0, damping_s=0.0), "FFJ2", 0.5, 10)
+    trajectory, target = _track(hand, JointServo(hand[1], gain=20.0, damping_s=0.0), "FFJ2", 0.5, 10)
     start = target - 0.5
     assert np.min(np.abs(trajectory - target)) < 0.25 and trajectory[1] > start

@@ -15,17 +15,18 @@ import time
 
 import numpy as np
 import pytest
+from adroit_msgs_py.layout import N_JOINTS
+from adroit_msgs_py.stamps import NS_PER_S
+from adroit_msgs_py.timing import CONTROL_PERIOD_S
+from adroit_policy_node.teleop import GloveForFrame
+from adroit_sim_node.joint_servo import JointServo
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from rosgraph import wait_for
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from adroit_msgs_py import names, qos, sensors
-from adroit_msgs_py.layout import N_JOINTS
-from adroit_msgs_py.stamps import NS_PER_S
-from adroit_msgs_py.timing import CONTROL_PERIOD_S
-from adroit_policy_node.teleop import GloveForFrame, TeleopMapping
-from rosgraph import wait_for
 
 PERIOD_NS = round(CONTROL_PERIOD_S * NS_PER_S)
 
@@ -141,7 +142,7 @@ def test_lockstep_teleop_node_answers_a_frame_only_with_its_glove_message(launch
     gloves.publish(sensors.GLOVE.to_msg(stamp(0), position=glove(7)))  # a resend after the answer
     assert wait_for(lambda: len(commands) >= 2, 30), teleop.log()
 
-    mapping = TeleopMapping(tendon_jacobian())
+    mapping = JointServo(tendon_jacobian())
     expected = [mapping.command(q[k], glove(k), qdot[k]) for k in range(2)]
     np.testing.assert_array_equal(sensors.valves_from_msg(commands[0]), expected[0])
     np.testing.assert_array_equal(sensors.valves_from_msg(commands[1]), expected[1])

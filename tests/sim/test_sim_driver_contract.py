@@ -1,24 +1,34 @@
-"""The HandDriver contract, written once and run against every driver (mujoco and mock)."""
+"""The HandDriver contract on every builtin driver (mujoco and mock): the contract kit's checks
+(`driver_check`), in every scene, and the physics that simulated drivers share."""
 
 import math
-import warnings
 
 import numpy as np
 import pytest
-
 from adroit_msgs_py.layout import (
-    ACTUATED_JOINTS, COUPLED_JOINTS, CYLINDER_NAMES, CYLINDER_PAIRS, HAND, HAND_OBJECT, JOINT_NAMES,
+    ACTUATED_JOINTS,
+    COUPLED_JOINTS,
+    CYLINDER_NAMES,
+    CYLINDER_PAIRS,
+    HAND_OBJECT,
+    JOINT_NAMES,
 )
-from adroit_sim_node import scenes
 from adroit_sim_node.driver import (
-    DriverConfig, HandDriver, LifecycleError, UnsupportedOperation, create_driver, resolve_driver,
+    BUILTIN_DRIVERS,
+    DriverConfig,
+    create_driver,
+    resolve_driver,
 )
+from adroit_sim_node.driver_check import CHECKS, PASS, SKIP, run_checks
 from adroit_sim_node.mocap import NoiseConfig
 from adroit_sim_node.mock_driver import MockDriver
 from adroit_sim_node.mujoco_driver import MujocoDriver
 
+from adroit_sim_node import scenes
+
 DRIVERS = ["mujoco", "mock"]
 STEPS = 25
+KIT_READS = 50
 
 
 def make(name, scene=scenes.POSITIONING, noise=None, gravity=scenes.GRAVITY_AGAINST):
@@ -44,58 +54,30 @@ def test_registry_resolves_builtin_and_import_path():
         resolve_driver("adroit_sim_node.scenes:SceneConfig")
 
 
-def test_life_cycle_is_enforced(driver_name):
-    driver = create_driver(driver_name)
-    with pytest.raises(LifecycleError):
-        driver.read()
-    driver.configure(DriverConfig(noise=NoiseConfig.zero()))
-    with pytest.raises(LifecycleError):
-        driver.write(np.zeros(40))
-    driver.activate()
-    driver.read()
-    driver.deactivate()
-    with pytest.raises(LifecycleError):
-        driver.step(1)
+@pytest.fixture(scope="module")
+def kit():
+    """The kit's results of a builtin driver in a scene, by check name (each run once per module)."""
+    done: dict[tuple[str, str], dict] = {}
+
+    def results(driver: str, scene: str) -> dict:
+        if (driver, scene) not in done:
+            done[driver, scene] = {r.name: r for r in run_checks(driver, scene=scene, reads=KIT_READS)}
+        return done[driver, scene]
+
+    return results
+
+
+def test_every_builtin_driver_is_checked():
+    assert sorted(DRIVERS) == sorted(BUILTIN_DRIVERS)
 
 
 @pytest.mark.parametrize("scene", scenes.SCENES)
-def test_reading_has_the_contract_shapes(driver_name, scene):
-    reading = make(driver_name, scene, noise=NoiseConfig()).read()
-    reading.check_shapes()
-    assert reading.has_object == (scene != scenes.POSITIONING)
-    layout = HAND_OBJECT if reading.has_object else HAND
-    assert reading.state(layout).shape == (layout.dim,)
-    if reading.has_object:
-        assert np.linalg.norm(reading.obj_quat_wxyz) == pytest.approx(1.0)
-
-
-def test_bad_commands_raise_and_out_of_range_is_clipped(driver_name):
-    driver = make(driver_name)
-    with pytest.raises(ValueError, match="expected 40"):
-        driver.write(np.zeros(39))
-    with pytest.raises(ValueError, match="non-finite"):
-        driver.write(np.full(40, np.nan))
-    for bad in (np.nan, np.inf, -np.inf):
-        one = np.zeros(40)
-        one[17] = bad
-        with pytest.raises(ValueError, match="non-finite"):
-            driver.write(one)
-    u = np.zeros(40)
-    u[:3] = [1.5, -7.0, 0.5]
-    assert driver.write(u) == 2
-    # finite values whose sum overflows to infinity are clipped, not refused as non-finite
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert driver.write(np.full(40, 1.7e308)) == 40
-
-
-def test_step_advances_time_exactly(driver_name):
-    driver = make(driver_name)
-    t0 = driver.read().stamp_ns
-    driver.step(STEPS)
-    assert driver.read().stamp_ns - t0 == STEPS * 2_000_000
-    with pytest.raises(ValueError):
-        driver.step(0)
+@pytest.mark.parametrize("check", CHECKS, ids=[c.name for c in CHECKS])
+def test_builtin_driver_passes_the_contract_kit(kit, driver_name, scene, check):
+    """Every applicable check passes; the others are skipped."""
+    result = kit(driver_name, scene)[check.name]
+    applies = check.applies(resolve_driver(driver_name).capabilities())
+    assert result.outcome == (PASS if applies else SKIP), result.line()
 
 
 def test_pressure_step_response_reaches_63_percent_at_tau(driver_name):
@@ -175,25 +157,3 @@ def test_object_yaw_is_seen_through_the_markers(driver_name):
     axis = r.markers[0] - r.markers[1]
     assert math.atan2(axis[1], axis[0]) == pytest.approx(0.5, abs=1e-3)
 
-
-class _Hardware(HandDriver):
-    """A minimal hardware-like driver: read/write only."""
-
-    name = "fake_hardware"
-
-    def on_configure(self, config): self.u = np.zeros(40)
-    def on_activate(self): pass
-    def on_deactivate(self): pass
-    def on_read(self): return MockDriver.__new__(MockDriver)  # never called here
-    def on_write(self, u): self.u = u
-
-
-def test_hardware_without_reset_or_step_says_so():
-    hw = _Hardware()
-    hw.configure(DriverConfig())
-    hw.activate()
-    with pytest.raises(UnsupportedOperation, match="cannot reset"):
-        hw.reset(scenes.InitialState())
-    with pytest.raises(UnsupportedOperation, match="cannot step"):
-        hw.step(1)
-    assert issubclass(UnsupportedOperation, NotImplementedError)

@@ -8,20 +8,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from adroit_msgs_py.layout import CYLINDER_NAMES, JOINT_NAMES, TOUCH_SITE_NAMES
+from adroit_msgs_py.stamps import from_time_msg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph import NodeProcess, TestNode, allocate_module_domain_id, wait_for
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from adroit_msgs_py import names, qos, sensors
-from adroit_msgs_py.layout import CYLINDER_NAMES, JOINT_NAMES, TOUCH_SITE_NAMES
-from adroit_msgs_py.stamps import from_time_msg
-from rosgraph import NodeProcess, TestNode, allocate_module_domain_id, wait_for
 
 pytestmark = pytest.mark.timeout(120)
 NS = "/adroit"
@@ -58,17 +58,19 @@ class Graph:
 class Sim:
     """Subscriptions to every stream of one sim namespace, and a valve-command publisher."""
 
-    def __init__(self, client: TestNode, ns: str = NS, with_object: bool = True):
+    def __init__(self, client: TestNode, ns: str = NS, with_object: bool = True, with_touch: bool = True):
         self.client, self.ns = client, ns
-        topics = dict(TOPIC_TYPES) if with_object else {
-            k: v for k, v in TOPIC_TYPES.items() if not k.startswith("mocap")}
+        topics = {k: v for k, v in TOPIC_TYPES.items()
+                  if (with_object or not k.startswith("mocap")) and (with_touch or k != names.TACTILE_STATES)}
         self.streams = {t: self._collect(typ, f"{ns}/{t}", qos.LOCKSTEP) for t, typ in topics.items()}
         self.clock = self._collect(Clock, names.CLOCK, qos.LOCKSTEP)
         self.diag = self._collect(DiagnosticArray, names.DIAGNOSTICS, qos.DIAGNOSTICS)
         self.pub = client.node.create_publisher(Float64MultiArray, f"{ns}/{names.VALVE_COMMANDS}", qos.LOCKSTEP)
-        # Reliable volatile streams drop what is published before matching: wait for both ends.
+        # Reliable volatile streams drop what is published before matching: wait for both ends
+        # (/clock has a publisher only in lockstep).
+        needed = [s for s in self._subs if s.topic_name != names.CLOCK]
         assert wait_for(lambda: self.pub.get_subscription_count() > 0
-                        and all(s.get_publisher_count() > 0 for s in self._subs), 30), "sim did not come up"
+                        and all(s.get_publisher_count() > 0 for s in needed), 30), "sim did not come up"
 
     def _collect(self, msg_type, topic: str, profile) -> list:
         received: list = []
@@ -216,6 +218,33 @@ def test_invalid_parameters_are_refused_with_a_reason(graph, lockstep):
     assert not pose.successful and "unknown pose" in pose.reason
     ok = _set(client, names.PARAM_TIME_CONSTANT, ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.02))
     assert ok.successful
+    law = _set(client, names.PARAM_PNEUMATICS_MODEL,
+               ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="adiabatic"))
+    assert not law.successful and names.PARAM_PNEUMATICS_MODEL in law.reason
+
+
+def test_the_pneumatics_law_is_chosen_at_start_and_read_back(graph, lockstep):
+    from adroit_sim_node.pneumatics import DEFAULT_PNEUMATICS_MODEL
+    from rcl_interfaces.srv import GetParameters
+
+    def law(ns: str) -> str:
+        return graph.client.call(GetParameters, f"{ns}/sim/get_parameters",
+                                 GetParameters.Request(names=[names.PARAM_PNEUMATICS_MODEL])).values[0].string_value
+
+    assert law(NS) == DEFAULT_PNEUMATICS_MODEL
+    chamber = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="chamber")
+    refused = _set(graph.client, names.PARAM_PNEUMATICS_MODEL, chamber)
+    assert not refused.successful and "read" in refused.reason.lower()  # read-only: fixed at start
+    ns = f"{NS}/chamber"
+    graph.sim(namespace=ns, timing="lockstep", scene="positioning", pneumatics_model="chamber")
+    sim = Sim(graph.client, ns, with_object=False)
+    assert law(ns) == "chamber"
+    stamp = sim.reset()
+    sim.send(np.ones(40))  # every valve to supply: under either law the pressures rise
+    assert sim.wait_frame(stamp + PERIOD_NS)
+    before = sensors.CYLINDERS.from_msg(sim.frame(stamp)[names.CYLINDER_STATES]).position
+    after = sensors.CYLINDERS.from_msg(sim.frame(stamp + PERIOD_NS)[names.CYLINDER_STATES]).position
+    assert np.all(after > before)
 
 
 def test_lockstep_is_bit_for_bit_deterministic(graph):
@@ -240,7 +269,7 @@ def test_lockstep_is_bit_for_bit_deterministic(graph):
 
 def test_instability_resets_and_is_reported(graph):
     graph.sim(namespace=f"{NS}/u", timing="lockstep", driver="unstable_driver:UnstableMock")
-    sim = Sim(graph.client, f"{NS}/u", with_object=False)
+    sim = Sim(graph.client, f"{NS}/u", with_object=False, with_touch=False)
     stamp = sim.reset()
     for k in range(1, 4):  # the third step diverges: the frame still comes, from the reset state
         sim.send(np.zeros(40))
@@ -252,7 +281,7 @@ def test_instability_resets_and_is_reported(graph):
 
 def test_realtime_publishes_and_the_watchdog_vents(graph):
     graph.sim(namespace=f"{NS}/rt", timing="realtime", driver="mock", command_timeout_s=0.3)
-    sim = Sim(graph.client, f"{NS}/rt", with_object=False)
+    sim = Sim(graph.client, f"{NS}/rt", with_object=False, with_touch=False)
     joints = sim.streams[names.JOINT_STATES]
     assert wait_for(lambda: len(joints) > 20, 10)
     assert sim.wait_counter("watchdog_trips", 1)
@@ -306,3 +335,72 @@ def test_a_reset_waits_for_readers_that_just_joined_and_names_one_that_never_mat
         assert again["unmatched"] == [] and again["stamp_ns"] > first["stamp_ns"]
     finally:
         readers.close()
+
+
+@pytest.fixture(scope="module")
+def realtime_mock(graph):
+    graph.sim(namespace=f"{NS}/clk", timing="realtime", driver="mock", command_timeout_s=0.3)
+    return Sim(graph.client, f"{NS}/clk", with_object=False, with_touch=False)
+
+
+def _status(sim: Sim):
+    for msg in reversed(list(sim.diag)):
+        for status in msg.status:
+            if status.name.startswith(f"{sim.ns}/sim"):
+                return status
+    return None
+
+
+def test_diagnostics_clear_when_the_watchdog_vent_clears(realtime_mock):
+    sim = realtime_mock
+    assert sim.wait_counter("watchdog_trips", 1)
+    status = _status(sim)
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == status.WARN and "vented" in status.message and values["vented"] == "true"
+
+    def ok_again() -> bool:  # valid commands resume control: the level returns to OK
+        sim.send(np.zeros(40))
+        s = _status(sim)
+        return s is not None and s.level == s.OK and {kv.key: kv.value for kv in s.values}["vented"] == "false"
+    assert wait_for(ok_again, 10, period=0.05)
+    assert int(sim.counters()["watchdog_trips"]) >= 1  # what happened since the start is a value
+    assert _status(sim).message == "ok"
+
+
+def test_use_sim_time_on_a_realtime_sim_is_refused_and_the_clock_keeps_running(graph, realtime_mock):
+    sim = realtime_mock
+    refused = _set(graph.client, "use_sim_time", ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True),
+                   sim.ns)
+    assert not refused.successful and "realtime" in refused.reason
+    joints = sim.streams[names.JOINT_STATES]
+    n, trips = len(joints), int(sim.counters()["watchdog_trips"])
+    assert wait_for(lambda: len(joints) > n + 20, 10)  # the sensor topics go on
+    sim.send(np.zeros(40))  # the watchdog still runs: it vents again without commands
+    assert sim.wait_counter("watchdog_trips", trips + 1)
+
+
+def test_an_integer_for_a_double_parameter_is_taken_as_a_float(graph, realtime_mock):
+    from rcl_interfaces.srv import GetParameters
+
+    integer = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=450)
+    assert _set(graph.client, names.PARAM_SUPPLY_PRESSURE, integer, realtime_mock.ns).successful
+    got = graph.client.call(GetParameters, f"{realtime_mock.ns}/sim/get_parameters",
+                            GetParameters.Request(names=[names.PARAM_SUPPLY_PRESSURE])).values[0]
+    assert got.type == ParameterType.PARAMETER_DOUBLE and got.double_value == 450.0
+
+
+def test_realtime_frames_of_a_simulated_clock_are_never_stamped_after_they_arrive(graph, realtime_mock):
+    """A simulation's time is offset onto the ROS clock; no frame may carry a stamp in the future."""
+    import time
+
+    arrivals: list[tuple[int, int]] = []
+    topic = f"{realtime_mock.ns}/{names.JOINT_STATES}"
+    sub = graph.client.node.create_subscription(
+        JointState, topic, lambda m: arrivals.append((from_time_msg(m.header.stamp), time.time_ns())), qos.SENSOR_SUB)
+    try:
+        assert wait_for(lambda: len(arrivals) > 100, 20)
+    finally:
+        graph.client.node.destroy_subscription(sub)
+    future = [(stamp, arrived) for stamp, arrived in arrivals if stamp > arrived]
+    assert not future, f"{len(future)} of {len(arrivals)} frames stamped after arrival, e.g. {future[0]}"
+    assert all(b[0] > a[0] for a, b in zip(arrivals, arrivals[1:]))

@@ -18,7 +18,7 @@ from adroit_sim_node.settings import PARAMETERS, SimSettings, open_driver
 
 
 def test_every_parameter_has_a_field_and_the_defaults_are_the_configs():
-    assert len({p.name for p in PARAMETERS}) == len(PARAMETERS) == 21
+    assert len({p.name for p in PARAMETERS}) == len(PARAMETERS) == 26
     values = SimSettings().ros_parameters()
     assert list(values) == [p.name for p in PARAMETERS]
     assert values[names.PARAM_INITIAL_HEADING] == 0.0 and values[names.PARAM_DRIVER] == "mujoco"
@@ -55,6 +55,8 @@ def test_parameters_map_onto_the_settings_and_back():
     (dict(seed=1.5), "seed"),
     (dict(supply_pressure_kpa=5000.0), "supply_pressure_kpa"),
     (dict(time_constant_s="fast"), "time_constant_s"),
+    (dict(pneumatics_model="adiabatic"), "pneumatics_model"),
+    (dict(pneumatics_model=1), "pneumatics_model"),
     (dict(noise=NoiseConfig(touch_n=2.0)), "noise.touch_n"),
     (dict(driver=""), "driver"),
 ])

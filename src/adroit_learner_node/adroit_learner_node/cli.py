@@ -8,6 +8,7 @@
     adroit practice ...            search the scripted operator's strategy at a heading
     adroit stats DIR ...           pool generalization studies
     adroit render ...              a video of the hand
+    adroit driver check DRIVER     run the driver contract checks against a hand driver
 
 Each subcommand lives in its own module, which exposes ``add_arguments(parser)``
 and ``run(args) -> int``; only the chosen one is imported, so a command starts
@@ -22,6 +23,8 @@ import os
 import re
 import sys
 
+from adroit_msgs_py import dds
+
 COMMANDS: dict[str, tuple[str, str]] = {
     "learn": ("adroit_learner_node.learn", "learn a task through the ROS graph"),
     "demo": ("adroit_learner_node.demo.record", "record demonstrations"),
@@ -31,6 +34,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "practice": ("adroit_learner_node.demo.practice", "search the scripted operator's strategy at a heading"),
     "stats": ("adroit_learner_node.generalize.stats", "pool generalization studies (intervals, paired tests)"),
     "render": ("adroit_sim_node.render", "a video of the hand, live or from recorded states"),
+    "driver": ("adroit_learner_node.driver_cli", "hand drivers: check one against the driver contract"),
 }
 """Subcommand -> (the module that implements it, its one-line help)."""
 
@@ -57,6 +61,8 @@ def build_parser(command: str | None) -> Parser:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
+    if argv is None:  # the `adroit` executable: its in-process nodes are loopback-only too
+        dds.limit_exposure()
     argv = sys.argv[1:] if argv is None else argv
     command = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(command if command in COMMANDS else None).parse_args(argv)

@@ -6,6 +6,8 @@ its output in a log file. `Graph` is a context manager: on exit, normal or not,
 every process gets SIGINT (the Ctrl-C of a user) and, if it does not exit in
 time, SIGKILL; and if the launching process is itself killed (kill -9), the
 kernel kills its nodes too, so no node outlives the command that started it.
+Every node gets the loopback-only exposure of `adroit_msgs_py.dds` unless the
+user widened discovery.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 
-from adroit_msgs_py import names
+from adroit_msgs_py import dds, names
 
 
 PR_SET_PDEATHSIG = 1
@@ -70,6 +72,10 @@ def worker_namespaces(count: int, base: str = names.DEFAULT_NAMESPACE) -> list[s
     return [base] if count == 1 else [f"{base}/w{i}" for i in range(count)]
 
 
+STACK_DUMP_S = 0.5
+"""How long a node that did not stop is given to write its stacks before the SIGKILL."""
+
+
 class NodeProcess:
     """One node process; output goes to `log_path`."""
 
@@ -85,7 +91,7 @@ class NodeProcess:
         self.proc = subprocess.Popen(
             cmd, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True,
             preexec_fn=_die_with_parent,
-            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+            env=dds.exposure_environment({**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}),
         )
 
     def alive(self) -> bool:
@@ -96,14 +102,23 @@ class NodeProcess:
         text = self.log_path.read_text(errors="replace").splitlines()
         return "\n".join(text[-lines:])
 
-    def stop(self, timeout: float = 10.0) -> None:
+    def interrupt(self) -> None:
+        """Send SIGINT (the node shuts down cleanly); `stop` waits for it."""
         if self.alive():
             os.killpg(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(timeout)
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """SIGINT, then SIGKILL if the node has not ended within `timeout` s (named on stderr)."""
+        self.interrupt()
+        try:
+            self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.kill(self.proc.pid, signal.SIGUSR1)  # its threads' stacks into its log (node_main)
+            time.sleep(STACK_DUMP_S)
+            print(f"node {self.label} did not stop within {timeout:g} s of SIGINT; killed. "
+                  f"Its log, {self.log_path}, ends:\n{self.tail()}", file=sys.stderr, flush=True)
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(timeout)
         self._log.close()
 
 
@@ -132,6 +147,9 @@ class Graph:
                 )
 
     def stop(self) -> None:
+        """Interrupt every node at once, then wait for each: the graph stops as fast as its slowest node."""
+        for proc in reversed(self.processes):
+            proc.interrupt()
         for proc in reversed(self.processes):
             proc.stop()
 

@@ -4,7 +4,14 @@ It brings up the whole graph as real processes in lockstep (a sim and a
 controller per worker, each pair in its own namespace, and the learner), shows
 the progress with the current cost, and shuts everything down on success,
 failure or Ctrl-C. With ``--attach`` it starts only the learner and uses the
-sims and controllers already running (realtime or hardware).
+sims and controllers already running (realtime or hardware). A ``--out`` that
+holds a run without ``--resume``, or a ``--resume`` of another run there
+(`adroit_learner_node.run.check_run_dir`), is refused before any node starts.
+
+When the learner waits for a person to put the object in place (a hand that
+cannot reset itself was brought back by homing; its ``learner: placement``
+status on /diagnostics), the command shows what to do and, when stdin is a
+terminal, confirms on Enter by calling the learner's ``~/confirm_reset``.
 """
 
 from __future__ import annotations
@@ -16,18 +23,21 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from adroit_msgs_py import names, qos
-from adroit_learner_node.inprocess import InProcessSampleSource
-from adroit_learner_node.launcher import Graph, GraphError, worker_namespaces
-from adroit_learner_node.outputs import MetricsLog
-from adroit_learner_node.progress import Progress
-from adroit_learner_node.run import RunSettings
-from adroit_learner_node.sample_source import EpisodeRequest
-from adroit_learner_node.tasks import TASKS, TaskSpec, make_task
 from adroit_policy_node.policy_files import load_policy
 from adroit_sim_node.render import render_states
 from adroit_sim_node.settings import SimSettings
 
+from adroit_learner_node.inprocess import InProcessSampleSource
+from adroit_learner_node.launcher import Graph, GraphError, worker_namespaces
+from adroit_learner_node.outputs import MetricsLog
+from adroit_learner_node.progress import Progress
+from adroit_learner_node.run import RunSettings, check_run_dir, learner_config, run_identity
+from adroit_learner_node.sample_source import EpisodeRequest
+from adroit_learner_node.tasks import TASKS, TaskSpec, make_task
+from adroit_msgs_py import names, qos
+
+PLACEMENT_STATUS = f"{names.LEARNER_NODE}: placement"
+"""The learner's status while an episode waits for the object to be placed."""
 PROGRESS_FIGURES = ("cost_mean", "kl", "success_rate", "final_joint_error_rad", "final_object_angle_error_deg",
                     "lift_height_m")
 """The learner's /diagnostics values shown beside the progress bar."""
@@ -83,15 +93,54 @@ def start_workers(graph: Graph, task: TaskSpec, namespaces: list[str]) -> None:
         })
 
 
+class PlacementPrompt:
+    """The learner's request to place the object, shown once per wait; Enter confirms it.
+
+    Messages go out through `say`; `on_status` follows the learner's placement status;
+    `wanted` is set when Enter is pressed during a wait (`read_enter`, a terminal only).
+    """
+
+    def __init__(self, say=print, terminal: bool = False):
+        self.say = say
+        self.terminal = terminal
+        self.service: str | None = None
+        """The confirmation service while the learner waits, else None."""
+        self.wanted = threading.Event()
+
+    def on_status(self, status) -> None:
+        """A ``learner: placement`` DiagnosticStatus (WARN: waiting, OK: placed)."""
+        values = {kv.key: kv.value for kv in status.values}
+        waiting = bool(values.get("waiting"))
+        if waiting and self.service is None:
+            self.service = values.get("service") or f"{names.DEFAULT_NAMESPACE}/{names.LEARNER_NODE}/confirm_reset"
+            self.say(status.message + ("\n  press Enter once the object is in place" if self.terminal else ""))
+        elif not waiting and self.service is not None:
+            self.service = None
+            self.wanted.clear()
+            self.say(status.message)
+
+    def read_enter(self, stdin) -> None:
+        """Until stdin closes: each Enter during a wait asks for the confirmation."""
+        for _ in iter(stdin.readline, ""):
+            if self.service is not None:
+                self.wanted.set()
+
+
 def watch_progress(progress: Progress, stop: threading.Event) -> None:
-    """Subscribe to /diagnostics and feed the learner's progress into the bar until `stop`."""
+    """Subscribe to /diagnostics and feed the learner's progress into the bar until `stop`; show
+    placement requests and confirm them on Enter when stdin is a terminal."""
     import rclpy  # the ROS client library, loaded only by the commands that join the graph
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
 
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("adroit_cli_progress", context=context)
+    prompt = PlacementPrompt(say=progress.bar.write, terminal=sys.stdin is not None and sys.stdin.isatty())
+    if prompt.terminal:
+        threading.Thread(target=prompt.read_enter, args=(sys.stdin,), daemon=True).start()
+    clients: dict[str, object] = {}
 
     def on_diagnostics(msg) -> None:
         for status in msg.status:
@@ -99,12 +148,25 @@ def watch_progress(progress: Progress, stop: threading.Event) -> None:
                 values = {kv.key: kv.value for kv in status.values}
                 progress.set(int(float(values.get("iteration", -1))) + 1)
                 progress.note(**{k: float(values[k]) for k in PROGRESS_FIGURES if k in values})
+            elif status.name == PLACEMENT_STATUS:
+                prompt.on_status(status)
+
+    def confirm(service: str) -> None:
+        future = clients[service].call_async(Trigger.Request())
+        future.add_done_callback(lambda f: prompt.say(f"{service}: {f.result().message}" if f.result() else
+                                                      f"{service}: no answer"))
 
     node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     while not stop.is_set():
-        executor.spin_once(timeout_sec=0.2)
+        executor.spin_once(timeout_sec=0.05)  # short: Ctrl-C waits for this loop to notice
+        service = prompt.service
+        if service is not None and service not in clients:  # made early: discovery is done by the Enter
+            clients[service] = node.create_client(Trigger, service)
+        if prompt.wanted.is_set() and service is not None:
+            prompt.wanted.clear()
+            confirm(service)
     node.destroy_node()
     rclpy.try_shutdown(context=context)
 
@@ -129,10 +191,15 @@ def run(args: argparse.Namespace) -> int:
     task = resolve_task(args)
     out = args.out or Path("runs") / f"{task.name}-{task.variant}"
     try:  # the learner node's own check of these values, before any node starts
-        RunSettings(args.iterations, args.samples, args.seed, out, heading_spread_deg=args.heading_spread)
+        settings = RunSettings(args.iterations, args.samples, args.seed, out, resume=bool(args.resume),
+                               heading_spread_deg=args.heading_spread)
     except ValueError as exc:
         field, _, rest = str(exc).partition(":")
         raise ValueError(f"--{field.removesuffix('_deg').replace('_', '-')}:{rest}") from exc
+    # The learner node's check of the run directory, made here too so that a used --out or a resume
+    # of another run is refused before any node starts (FileExistsError, RunMismatch: exit 2).
+    config = learner_config(task, args.config)
+    check_run_dir(out, run_identity(task, settings, config), settings.resume, config)
     out.mkdir(parents=True, exist_ok=True)
     namespaces = (args.namespaces or [names.DEFAULT_NAMESPACE]) if args.attach else worker_namespaces(args.workers)
     progress = Progress(args.iterations, task.title)

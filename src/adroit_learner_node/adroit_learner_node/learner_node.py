@@ -5,6 +5,14 @@ parameters in, a `RosSampleSource` over the worker namespaces, progress out on
 /diagnostics and the log. The run itself executes in the main thread while a
 multi-threaded executor spins the node, so service calls and sample
 subscriptions complete while the learner waits on them (no deadlock).
+
+Object placement: when a sim answers ``reset`` with ``"method": "homing"`` (its
+hand cannot reset itself) in a task with an object, a person must put the
+object in place. The worker waits; the node publishes the status
+``learner: placement`` (WARN, saying what to do and which service to call) on
+/diagnostics every second, and goes on when someone calls its
+``~/confirm_reset`` service (std_srvs/Trigger; ``adroit learn`` calls it when
+Enter is pressed).
 """
 
 from __future__ import annotations
@@ -18,13 +26,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from std_srvs.srv import Trigger
 
-from adroit_msgs_py import names, qos
-from adroit_learner_node.algorithm.config import load_config
 from adroit_learner_node.demo.replay import load_demo
-from adroit_learner_node.run import LearningRun, RunSettings
-from adroit_learner_node.sample_source import RosSampleSource
-from adroit_learner_node.tasks import make_task, pickup, task_config
+from adroit_learner_node.run import LearningRun, RunSettings, check_run_dir, learner_config, run_identity
+from adroit_learner_node.sample_source import PlacementGate, RosSampleSource
+from adroit_learner_node.tasks import make_task, pickup
+from adroit_msgs_py import names, qos
+from adroit_msgs_py.node_main import dump_stacks_on_sigusr1
 
 _S, _I, _B = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_BOOL
 _D = ParameterType.PARAMETER_DOUBLE
@@ -46,6 +55,8 @@ PARAMETERS = (
     ("heading_spread_deg", 0.0, _D, "each episode's tube heading uniform within +- this of the task's, deg "
                                     "(0 = every episode at the task's heading)"),
 )
+PLACEMENT_PERIOD_S = 1.0
+"""How often the placement status is published while an episode waits for the object."""
 
 
 class LearnerNode(Node):
@@ -58,6 +69,10 @@ class LearnerNode(Node):
                                                                       read_only=True))
         self._diag = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.DIAGNOSTICS)
         self._start = time.monotonic()
+        self.placement = PlacementGate(self._publish_placement, alive=lambda: rclpy.ok(context=self.context))
+        self.confirm_service = self.resolve_service_name(names.CONFIRM_RESET)
+        self.create_service(Trigger, names.CONFIRM_RESET, self._on_confirm_reset)
+        self.create_timer(PLACEMENT_PERIOD_S, self._placement_tick)
 
     def p(self, name: str):
         return self.get_parameter(name).value
@@ -71,11 +86,12 @@ class LearnerNode(Node):
             options["demo"] = demo
             variant = variant or ("demo" if demo is not None else "scratch")
         task = make_task(self.p(names.PARAM_TASK), variant, **options)
-        config = load_config(self.p("config")) if self.p("config") else task_config(task.name)
-        if task.name == "pickup" and not self.p("config"):
-            config = pickup.learner_config(config)
+        config = learner_config(task, self.p("config"))
         settings = self.run_settings()
-        source = RosSampleSource(self, list(self.p(names.PARAM_WORKERS)), float(self.p("episode_timeout_s")))
+        # Before waiting for the workers: a run directory that holds another run is refused at once.
+        check_run_dir(settings.out_dir, run_identity(task, settings, config), settings.resume, config)
+        source = RosSampleSource(self, list(self.p(names.PARAM_WORKERS)), float(self.p("episode_timeout_s")),
+                                 placement=self.placement if task.layout.has_object else None)
         self.get_logger().info(f"waiting for workers {list(self.p(names.PARAM_WORKERS))}")
         source.wait_ready()
         initial = pickup.demo_learner(config, task, demo) if demo is not None and task.variant == "demo" else None
@@ -92,6 +108,36 @@ class LearnerNode(Node):
         if not self.p("demo"):
             return None
         return load_demo(self.p("demo"))
+
+    # ------------------------------------------------------------ placement
+    def _on_confirm_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        released = self.placement.confirm()
+        response.success = bool(released)
+        response.message = (f"object placed: episodes go on in {released}" if released
+                            else "nothing waits for the object now")
+        self.get_logger().info(f"{self.confirm_service}: {response.message}")
+        return response
+
+    def _placement_tick(self) -> None:
+        waiting = self.placement.waiting
+        if waiting:
+            self._publish_placement(waiting)
+
+    def _publish_placement(self, waiting: list[str]) -> None:
+        """The placement status: WARN while episodes wait for the object, OK once it is placed."""
+        if waiting:
+            message = (f"place the object for the next episode of {', '.join(waiting)}, then call "
+                       f"{self.confirm_service} (`ros2 service call {self.confirm_service} std_srvs/srv/Trigger`, "
+                       f"or press Enter in `adroit learn`)")
+            self.get_logger().warning(message, throttle_duration_sec=10.0)
+        status = DiagnosticStatus(level=DiagnosticStatus.WARN if waiting else DiagnosticStatus.OK,
+                                  name=f"{self.get_name()}: placement", hardware_id="learner",
+                                  message=message if waiting else "object placed; episodes go on",
+                                  values=[KeyValue(key="waiting", value=",".join(waiting)),
+                                          KeyValue(key="service", value=self.confirm_service)])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag.publish(msg)
 
     def report(self, row: dict) -> None:
         """Log and publish one iteration's progress."""
@@ -124,6 +170,7 @@ class LearnerNode(Node):
 
 
 def main(args=None) -> int:
+    dump_stacks_on_sigusr1()
     rclpy.init(args=args)
     node = LearnerNode()
     executor = MultiThreadedExecutor(num_threads=4)
@@ -135,11 +182,14 @@ def main(args=None) -> int:
         run = node.build_run()
         run.run()
         node.get_logger().info(f"done: {node.p(names.PARAM_OUTPUT_DIR)}")
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
-    except Exception as exc:  # reported, then the process fails: the CLI shows the reason
-        node.get_logger().error(f"learning failed: {type(exc).__name__}: {exc}")
-        code = 1
+    except (KeyboardInterrupt, Exception) as exc:  # a failure is reported; the CLI shows the reason
+        if isinstance(exc, (KeyboardInterrupt, ExternalShutdownException)) or not rclpy.ok():
+            # SIGINT or SIGTERM (whatever call it interrupted): an orderly stop, not a failure;
+            # the checkpoint of the last finished iteration is on disk.
+            print("learner stopped; --resume continues from the last checkpoint", file=sys.stderr)
+        else:
+            node.get_logger().error(f"learning failed: {type(exc).__name__}: {exc}")
+            code = 1
     finally:
         if run is not None:
             run.source.close()

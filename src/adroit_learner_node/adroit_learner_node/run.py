@@ -9,15 +9,22 @@ atomically, redraw the learning curve. A run directory holds:
     checkpoint.npz     the learner's state after the last finished iteration
     learning_curve.png
     policy.npz         the latest policy (loadable by the controller and `adroit evaluate`)
-    run.json           what was run (task, variant, seeds, sizes)
+    run.json           what was run: the run's identity (`run_identity`) and its iterations
 
 `resume=True` continues from ``checkpoint.npz``, which also holds the metrics
 rows (``metrics.jsonl`` is rewritten from it), so a run killed at any moment
-loses at most the iteration in progress.
+loses at most the iteration in progress. A resume is refused (`RunMismatch`,
+naming each difference) unless the run asked for has the directory's identity:
+task, variant, layout, horizon, cost, closed valves, sim, seed, samples, noise
+and heading spread, and the learner configuration (by digest); `check_run_dir`
+makes that check, and the one for a used directory without resume, before
+anything in the directory is written.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import math
 import time
@@ -29,16 +36,19 @@ import numpy as np
 
 from adroit_msgs_py.layout import CYLINDER_NAMES
 from adroit_msgs_py.payloads import LinearGaussianPolicy
-from adroit_learner_node.algorithm.config import LearnerConfig
+from adroit_learner_node.algorithm.config import LearnerConfig, load_config
 from adroit_learner_node.algorithm.iteration import TrajectoryLearner
 from adroit_learner_node import seeds
 from adroit_learner_node.outputs import MetricsLog, atomic_save_npz, atomic_write_json, load_npz, plot_learning_curve
 from adroit_learner_node.sample_source import EpisodeRequest, SampleSource
-from adroit_learner_node.tasks import TaskSpec
+from adroit_learner_node.tasks import TaskSpec, pickup, task_config
 from adroit_policy_node.policy_files import save_policy
 
 ROWS_KEY = "run_metrics_rows"
 """Checkpoint entry holding the metrics rows (JSON strings) of the finished iterations."""
+IDENTITY_KEY = "run_identity"
+"""Checkpoint entry holding the run's identity (a JSON string), for a directory without run.json."""
+RUN_INFO = "run.json"
 
 
 @dataclass(frozen=True)
@@ -81,6 +91,136 @@ class RunError(RuntimeError):
     """The run cannot go on; the message says why."""
 
 
+class RunMismatch(ValueError):
+    """A run directory holds another run than the one asked for; the message names each difference."""
+
+
+IDENTITY_LABELS = {
+    "task": "task", "variant": "variant", "layout": "state layout", "horizon": "horizon",
+    "cost_digest": "task cost (e.g. another --target or demonstration)", "closed_valves": "closed valves",
+    "sim_params": "sim settings", "seed": "seed", "samples": "samples", "noise_sigma": "noise smoothing",
+    "heading_spread_deg": "heading spread (deg)", "config_digest": "learner configuration",
+}
+"""The entries of a run's identity (`run_identity`), in order, with the words a refusal uses for them."""
+
+
+def _canonical(value: object) -> object:
+    """`value` as plain JSON data: dataclasses by field, arrays by dtype, shape and content digest."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {"type": type(value).__name__,
+                **{f.name: _canonical(getattr(value, f.name)) for f in dataclasses.fields(value)}}
+    if isinstance(value, np.ndarray):
+        array = np.ascontiguousarray(value)
+        return {"dtype": array.dtype.str, "shape": list(array.shape),
+                "sha256": hashlib.sha256(array.tobytes()).hexdigest()}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _canonical(v) for k, v in value.items()}
+    if isinstance(value, slice):
+        return [value.start, value.stop, value.step]
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, (str, int, float, bool)):
+        return value
+    # A function or other object: its type only, as its repr may hold an address that differs per process.
+    return type(value).__qualname__
+
+
+def digest(value: object) -> str:
+    """A short content digest of `value` (a configuration, a cost), equal across processes."""
+    text = json.dumps(_canonical(value), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def run_identity(task: TaskSpec, settings: RunSettings, config: LearnerConfig) -> dict:
+    """What a run directory's checkpoint belongs to (keys of `IDENTITY_LABELS`), as JSON data:
+    a resume with anything else would mix two runs' samples in one learner."""
+    identity = {
+        "task": task.name, "variant": task.variant, "layout": task.layout.name, "horizon": int(task.horizon),
+        "cost_digest": digest(task.cost), "closed_valves": list(task.closed_valves),
+        "sim_params": task.sim.ros_parameters(changed_only=True), "seed": int(settings.seed),
+        "samples": int(settings.samples), "noise_sigma": float(settings.noise_sigma),
+        "heading_spread_deg": float(settings.heading_spread_deg), "config_digest": digest(config),
+    }
+    return json.loads(json.dumps(_canonical(identity)))
+
+
+def stored_identity(out: Path) -> dict | None:
+    """The identity recorded in run directory `out` (run.json, else the checkpoint), or None.
+
+    A run.json written before the identity had all its entries holds only some: those are compared."""
+    info_path, checkpoint = Path(out) / RUN_INFO, Path(out) / "checkpoint.npz"
+    if info_path.is_file():
+        try:
+            info = json.loads(info_path.read_text())
+        except ValueError as exc:
+            raise RunMismatch(f"{info_path}: not JSON ({exc}); cannot check the run it holds") from exc
+        return {**{k: info[k] for k in IDENTITY_LABELS if k in info}, **({"config": info["config"]}
+                                                                          if "config" in info else {})}
+    if checkpoint.is_file():
+        try:
+            with np.load(checkpoint, allow_pickle=False) as data:  # reads this one entry only
+                return json.loads(str(data[IDENTITY_KEY])) if IDENTITY_KEY in data.files else None
+        except (OSError, ValueError, EOFError) as exc:
+            raise RunMismatch(f"{checkpoint}: not a readable checkpoint ({exc})") from exc
+    return None
+
+
+def _flat(values: object, prefix: str = "") -> dict[str, object]:
+    if not isinstance(values, dict):
+        return {prefix: values}
+    return {k: v for key, sub in values.items() for k, v in _flat(sub, f"{prefix}{key}.").items()}
+
+
+def _config_difference(stored: dict | None, config: LearnerConfig) -> str:
+    """The configuration fields that differ, e.g. ``traj_opt.kl_step 0.2 there, 0.5 asked``."""
+    if not isinstance(stored, dict):
+        return "differs from the one the run was started with"
+    there, asked = _flat(stored), _flat(json.loads(json.dumps(_canonical(dataclasses.asdict(config)))))
+    fields = sorted(k for k in there.keys() | asked.keys() if there.get(k) != asked.get(k))
+    if not fields:
+        return "differs from the one the run was started with"
+    return "; ".join(f"{k.rstrip('.')} {there.get(k)!r} there, {asked.get(k)!r} asked" for k in fields)
+
+
+def check_run_dir(out: Path, identity: dict, resume: bool, config: LearnerConfig | None = None) -> None:
+    """Refuse to use run directory `out` for the run `identity` (`run_identity`) before anything in
+    it is written: without `resume`, one that holds a run (FileExistsError); with it, one that holds
+    another run (`RunMismatch`, naming each difference). `config` names the configuration's fields."""
+    out = Path(out)
+    if not resume:
+        if MetricsLog(out / "metrics.jsonl").read():
+            raise FileExistsError(f"{out} already holds a run; pass --resume or choose another --out")
+        return
+    stored = stored_identity(out)
+    if stored is None:
+        return
+    differences = []
+    for key, label in IDENTITY_LABELS.items():
+        if key in stored and stored[key] != identity.get(key):
+            if key == "config_digest":
+                text = _config_difference(stored.get("config"), config) if config else "differs"
+            elif key == "cost_digest":
+                text = "differs"
+            else:
+                text = f"{stored[key]!r} there, {identity.get(key)!r} asked"
+            differences.append(f"{label}: {text}")
+    if differences:
+        raise RunMismatch(f"--resume: {out} holds another run ({stored.get('task')} {stored.get('variant')}): "
+                          + "; ".join(differences) + ". Nothing in it was changed; resume with the run's own "
+                          "settings or choose another --out")
+
+
+def learner_config(task: TaskSpec, path: str | Path | None = None) -> LearnerConfig:
+    """The learner configuration of a run of `task`: the YAML at `path` if given, else the task's
+    own (`task_config`; the pickup's with its demonstration variance)."""
+    if path:
+        return load_config(path)
+    config = task_config(task.name)
+    return pickup.learner_config(config) if task.name == "pickup" else config
+
+
 def close_valves(policy: LinearGaussianPolicy, cylinders: tuple[str, ...]) -> LinearGaussianPolicy:
     """`policy` with the valves of `cylinders` held at 0 (no mean, no noise)."""
     if not cylinders:
@@ -111,15 +251,17 @@ class LearningRun:
         return self.out / "checkpoint.npz"
 
     def _start(self, initial: TrajectoryLearner | None) -> TrajectoryLearner:
+        # Checked before anything is written: a refused run leaves the directory as it was.
+        self.identity = run_identity(self.task, self.settings, self.config)
+        check_run_dir(self.out, self.identity, self.settings.resume, self.config)
         self.out.mkdir(parents=True, exist_ok=True)
         if self.settings.resume and self.checkpoint_path.exists():
             state = load_npz(self.checkpoint_path)
             learner = TrajectoryLearner.from_state_dict(state, self.config, self.task.cost)
             self.rows = [json.loads(str(r)) for r in state.get(ROWS_KEY, [])]
             self.metrics.rewrite(self.rows)
+            self._write_run_info()  # the same identity; the iterations asked now
             return learner
-        if self.metrics.read() and not self.settings.resume:
-            raise FileExistsError(f"{self.out} already holds a run; pass --resume or choose another --out")
         self.rows = []
         self.metrics.rewrite(self.rows)
         self._write_run_info()
@@ -127,11 +269,9 @@ class LearningRun:
         return initial or TrajectoryLearner(self.config, self.task.cost, self.task.horizon, dx, du)
 
     def _write_run_info(self) -> None:
-        info = {"task": self.task.name, "variant": self.task.variant, "horizon": self.task.horizon,
-                "layout": self.task.layout.name, "iterations": self.settings.iterations,
-                "samples": self.settings.samples, "seed": self.settings.seed, "sim_params": self.task.sim.ros_parameters(changed_only=True),
-                "heading_spread_deg": self.settings.heading_spread_deg}
-        atomic_write_json(self.out / "run.json", info)
+        info = {**self.identity, "iterations": self.settings.iterations,
+                "config": json.loads(json.dumps(_canonical(dataclasses.asdict(self.config))))}
+        atomic_write_json(self.out / RUN_INFO, info)
 
     def requests(self, iteration: int) -> list[EpisodeRequest]:
         """The N episodes of `iteration`: distinct noise and initial-state seeds."""
@@ -181,7 +321,8 @@ class LearningRun:
         # The checkpoint carries the metrics too: whatever moment a kill comes, the
         # checkpoint and metrics.jsonl describe the same finished iterations after resume.
         atomic_save_npz(self.checkpoint_path, {**self.learner.state_dict(),
-                                               ROWS_KEY: np.array([json.dumps(r) for r in self.rows])})
+                                               ROWS_KEY: np.array([json.dumps(r) for r in self.rows]),
+                                               IDENTITY_KEY: np.array(json.dumps(self.identity))})
         self.metrics.append(row)
         plot_learning_curve(self.rows, self.out / "learning_curve.png", self.task.title, self.task.figure_key)
         self.save_policy()

@@ -9,6 +9,10 @@
   <arg name="heading_rad" default="0.0"/>
   <arg name="timing" default="realtime"/>
 
+  <!-- This host only unless the user set a range (README, several machines); the executables then
+       bind loopback only (adroit_msgs_py.dds). -->
+  <set_env name="ROS_AUTOMATIC_DISCOVERY_RANGE" value="$(env ROS_AUTOMATIC_DISCOVERY_RANGE LOCALHOST)"/>
+
   <group>
     <push-ros-namespace namespace="adroit"/>
     <node pkg="adroit_sim_node" exec="sim" name="sim" output="screen">

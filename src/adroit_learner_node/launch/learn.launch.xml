@@ -16,6 +16,10 @@
   <arg name="samples" default="5"/>
   <arg name="out" default="runs/launch"/>
 
+  <!-- This host only unless the user set a range (README, several machines); the executables then
+       bind loopback only (adroit_msgs_py.dds). -->
+  <set_env name="ROS_AUTOMATIC_DISCOVERY_RANGE" value="$(env ROS_AUTOMATIC_DISCOVERY_RANGE LOCALHOST)"/>
+
   <group>
     <push-ros-namespace namespace="adroit"/>
     <node pkg="adroit_sim_node" exec="sim" name="sim" output="screen">

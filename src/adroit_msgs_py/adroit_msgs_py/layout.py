@@ -90,6 +90,8 @@ N_CYLINDERS = len(CYLINDER_NAMES)
 N_TOUCH = len(TOUCH_SITE_NAMES)
 N_MARKERS = len(MARKER_NAMES)
 ACTION_DIM = N_CYLINDERS
+COMMAND_LIMIT = 1.0
+"""Valve commands lie in [-COMMAND_LIMIT, COMMAND_LIMIT]: -1 vents a cylinder fully, +1 fills it."""
 
 PRESSURE_STATE_UNIT_KPA = 100.0
 """The state vector carries pressures in bar: x_pressure = p_kPa / 100."""

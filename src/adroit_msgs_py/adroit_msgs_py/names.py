@@ -30,9 +30,14 @@ SENSOR_TOPICS = (
     MOCAP_OBJECT_TWIST,
 )
 
-# Services.
+# Services and the one action.
 RESET = "reset"
 RUN_EPISODE = "run_episode"
+"""The controller's action (adroit_interfaces/action/RunEpisode): one episode, with feedback and cancel."""
+HAND_INFO = "hand_info"
+"""The sim's latched description of its driver (std_msgs/String, JSON; see adroit_sim_node.driver.Capabilities)."""
+CONFIRM_RESET = "~/confirm_reset"
+"""The learner's service (std_srvs/Trigger) a person calls once the object is placed for the next episode."""
 
 # Frames.
 WORLD_FRAME = "world"
@@ -56,10 +61,18 @@ PARAM_SCENE = "scene"
 PARAM_PUBLISH_RATE = "publish_rate"
 PARAM_SUPPLY_PRESSURE = "supply_pressure_kpa"
 PARAM_TIME_CONSTANT = "time_constant_s"
+PARAM_PNEUMATICS_MODEL = "pneumatics_model"
 PARAM_FINGER_FORCE = "finger_force_n"
 PARAM_WRIST_FORCE = "wrist_force_n"
 PARAM_COMMAND_TIMEOUT = "command_timeout_s"
 PARAM_RESET_MATCH_TIMEOUT = "reset_match_timeout_s"
+PARAM_DRIVER_TIMEOUT = "driver_timeout_s"
+PARAM_DRIVER_RESET_TIMEOUT = "driver_reset_timeout_s"
+PARAM_DRIVER_FAULT_LIMIT = "driver_fault_limit"
+PARAM_HOMING_TIMEOUT = "homing_timeout_s"
+PARAM_DRIVER_MEASURES = "driver_info.measures"
+PARAM_DRIVER_CAN_RESET = "driver_info.can_reset"
+PARAM_DRIVER_CAN_STEP = "driver_info.can_step"
 PARAM_INITIAL_POSE = "initial_state.hand_pose"
 PARAM_INITIAL_HEADING = "initial_state.heading_rad"
 PARAM_INITIAL_NOISE = "initial_state.noise_fraction"
@@ -103,3 +116,4 @@ PARAM_NOISE_GROUPS = (
     "marker_position_m",
     "marker_velocity_m_s",
 )
+ACTIVE_POLICY = "active_policy"  # the controller re-publishes its active policy here (type of POLICY, latched)

@@ -7,25 +7,59 @@ The node runs on a SingleThreadedExecutor: no callback of our nodes blocks, and
 on these 2-core machines rclpy's MultiThreadedExecutor costs several times the
 CPU per message (measured: a lockstep round trip of ~2 ms single-threaded
 against ~5-100 ms multi-threaded). Ctrl-C and an external shutdown end it
-cleanly (exit 0); an exception in `refusals` raised while the node starts
-(an invalid parameter, an unusable driver) is printed and exits with code 2.
+cleanly (exit 0), SIGTERM as SIGINT (rclpy's signal handlers shut the context
+down); a callback caught mid-publish by that shutdown ("context is invalid") is
+part of the shutdown, not a failure.
+
+A node that cannot start with its configuration says why in one line on stderr and exits with
+code 2 (`EXIT_REFUSED`), without a traceback: `ParameterRefused` (what `node_base.AdroitNode`
+raises for a value of the wrong type or one a check refuses, naming the parameter), rclpy's
+own parameter exceptions, and any exception in `refusals` (an unusable driver) raised while the
+node is being created.
 """
 
 from __future__ import annotations
 
+import faulthandler
+import os
+import signal
+import sys
 from collections.abc import Callable
 
 import rclpy
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 EXIT_REFUSED = 2
+"""Exit status of a node that refused its start-up configuration."""
+
+
+class ParameterRefused(ValueError):
+    """The node cannot start (or take a change) with this value of `parameter`, for `reason`."""
+
+    def __init__(self, parameter: str, reason: str):
+        self.parameter = parameter
+        reason = " ".join(str(reason).split())  # one line, whatever the cause wrote
+        self.reason = reason.removeprefix(f"{parameter}: ")  # named once
+        super().__init__(f"parameter {parameter!r}: {self.reason}")
+
+
+def dump_stacks_on_sigusr1() -> None:
+    """``kill -USR1 PID`` prints every thread's Python stack to stderr (the node's log): what a
+    node that does not stop, or does not answer, is doing. The launcher sends it before a SIGKILL."""
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
+def refusal_line(program: str, exc: BaseException) -> str:
+    """The one line a node prints when it refuses to start."""
+    return " ".join(f"{program}: refused to start: {exc}".split())
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              refusals: tuple[type[BaseException], ...] = ()) -> int:
     """Create the node with `factory`, spin it until shutdown, and clean up; returns the exit code."""
+    dump_stacks_on_sigusr1()
     rclpy.init(args=args)
     node = None
     try:
@@ -35,11 +69,18 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (InvalidParameterValueException, *refusals) as exc:
+    except (ParameterRefused, InvalidParameterValueException, InvalidParameterTypeException, *refusals) as exc:
         if node is not None:
+            if not rclpy.ok():
+                return 0  # raised by a callback that the shutdown interrupted
             raise
-        print(f"{getattr(factory, '__name__', 'node')}: refused to start: {exc}", flush=True)
+        program = os.path.basename(sys.argv[0]) or getattr(factory, "__name__", "node")
+        print(refusal_line(program, exc), file=sys.stderr, flush=True)
         return EXIT_REFUSED
+    except Exception:
+        if not rclpy.ok():
+            return 0  # the start-up or a callback interrupted by the shutdown (SIGTERM or SIGINT)
+        raise
     finally:
         if node is not None:
             node.destroy_node()

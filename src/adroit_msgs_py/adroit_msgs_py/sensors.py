@@ -2,7 +2,12 @@
 
 * `JointGroup`: a sensor_msgs/JointState stream with a fixed name list
   (`JOINTS`, `CYLINDERS`, `TACTILE`, `GLOVE`). Each field that the group
-  carries must have one finite value per name; the others must be empty.
+  carries must have one finite value per name; the others must be empty. A
+  field the group marks optional (a sensor the hand may lack: joint effort,
+  pressure rate) may be empty too, as the JointState conventions allow; it
+  decodes to None. Values are matched by name, as JointState readers do: a
+  message with the group's names in another order is reordered to the group's
+  order; a missing, unknown or repeated name is refused, naming it.
 * `markers_to_msg` / `markers_from_msg`: geometry_msgs/PoseArray of marker positions.
 * `pose_to_msg` / `pose_from_msg`, `twist_to_msg` / `twist_from_msg`: the object's
   estimated pose (position m, quaternion w-x-y-z) and twist (m/s, rad/s).
@@ -14,7 +19,7 @@ Every decoder raises ValueError naming the field and what was expected.
 from __future__ import annotations
 
 import array
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, TwistStamped
@@ -25,6 +30,11 @@ from adroit_msgs_py import layout, names
 from adroit_msgs_py.stamps import from_time_msg, to_time_msg
 
 JOINT_FIELDS = ("position", "velocity", "effort")
+MAX_ORDERS_KEPT = 8
+"""Name orders other than the group's that a `JointGroup` keeps the permutation of (a publisher
+rarely changes its order, so one or two are in use)."""
+MAX_NAMES_SHOWN = 6
+"""Names listed in a refusal before it says how many more there are."""
 
 
 def finite_vector(value, field: str, size: int) -> np.ndarray:
@@ -64,15 +74,22 @@ class JointGroup:
         names: the names every message must carry, in order.
         fields: which of position/velocity/effort the stream carries.
         units: unit of each field, for documentation.
+        optional: the fields of `fields` that may be empty (not measured).
+
+    A message may carry the names in any order (`from_msg` reorders its values);
+    `to_msg` always writes them in `names` order.
     """
 
     topic: str
     names: tuple[str, ...]
     fields: tuple[str, ...]
     units: tuple[str, ...]
+    optional: tuple[str, ...] = ()
+    _orders: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
 
     def to_msg(self, stamp_ns: int, frame_id: str = "", **values: np.ndarray) -> JointState:
-        """Encode `values` (one array per field in `fields`, each (len(names),))."""
+        """Encode `values` (one array per field in `fields`, each (len(names),); None leaves an
+        optional field empty)."""
         unknown = set(values) - set(self.fields)
         missing = set(self.fields) - set(values)
         if unknown or missing:
@@ -83,38 +100,73 @@ class JointGroup:
         msg.header.stamp = to_time_msg(stamp_ns)
         msg.header.frame_id = frame_id
         msg.name = list(self.names)
-        for field in self.fields:
-            vec = finite_vector(values[field], f"{self.topic}.{field}", len(self.names))
-            setattr(msg, field, to_double_array(vec))
+        for name in self.fields:
+            if values[name] is None and name in self.optional:
+                continue
+            vec = finite_vector(values[name], f"{self.topic}.{name}", len(self.names))
+            setattr(msg, name, to_double_array(vec))
         return msg
 
     def from_msg(self, msg: JointState) -> JointReading:
-        """Decode and validate a JointState of this group."""
-        if tuple(msg.name) != self.names:
-            raise ValueError(self._name_mismatch(tuple(msg.name)))
+        """Decode and validate a JointState of this group, its values in `names` order."""
+        got = tuple(msg.name)
+        # The usual case, a publisher writing the group's order, costs one tuple comparison.
+        order = None if got == self.names else self._order(got)
         decoded = {}
-        for field in JOINT_FIELDS:
-            raw = getattr(msg, field)
-            if field in self.fields:
-                decoded[field] = finite_vector(raw, f"{self.topic}.{field}", len(self.names))
+        for name in JOINT_FIELDS:
+            raw = getattr(msg, name)
+            if name in self.optional and not len(raw):
+                decoded[name] = None
+            elif name in self.fields:
+                vec = finite_vector(raw, f"{self.topic}.{name}", len(self.names))
+                decoded[name] = vec if order is None else vec[order]
             elif len(raw):
-                raise ValueError(f"{self.topic}.{field}: expected empty, got {len(raw)} values")
+                raise ValueError(f"{self.topic}.{name}: expected empty, got {len(raw)} values")
             else:
-                decoded[field] = None
+                decoded[name] = None
         return JointReading(stamp_ns=from_time_msg(msg.header.stamp), **decoded)
 
+    def _order(self, got: tuple[str, ...]) -> np.ndarray:
+        """Indices into a message's arrays that give the values in `names` order; ValueError naming
+        the missing, unknown or repeated names."""
+        order = self._orders.get(got)
+        if order is not None:
+            return order
+        index = {n: i for i, n in enumerate(got)}
+        if len(index) != len(got) or len(got) != len(self.names) or not all(n in index for n in self.names):
+            raise ValueError(self._name_mismatch(got))
+        order = np.array([index[n] for n in self.names], dtype=np.intp)
+        order.setflags(write=False)
+        if len(self._orders) >= MAX_ORDERS_KEPT:
+            self._orders.clear()  # a publisher cycling through orders: forget, recompute on demand
+        self._orders[got] = order
+        return order
+
     def _name_mismatch(self, got: tuple[str, ...]) -> str:
-        if len(got) != len(self.names):
-            return f"{self.topic}.name: expected {len(self.names)} names, got {len(got)}"
-        i = next(i for i, (a, b) in enumerate(zip(got, self.names)) if a != b)
-        return f"{self.topic}.name[{i}]: expected {self.names[i]!r}, got {got[i]!r}"
+        expected = set(self.names)
+        seen: set[str] = set()
+        repeated = [n for n in got if n in seen or seen.add(n)]
+        problems = [f"{what} {_listed(found)}" for what, found in (
+            ("missing", [n for n in self.names if n not in seen]),
+            ("unknown", [n for n in dict.fromkeys(got) if n not in expected]),
+            ("repeated", list(dict.fromkeys(repeated))),
+        ) if found]
+        return (f"{self.topic}.name: expected {len(self.names)} names, got {len(got)} "
+                f"(any order, each once): {'; '.join(problems)}")
+
+
+def _listed(found: list[str]) -> str:
+    shown = ", ".join(repr(n[:64]) for n in found[:MAX_NAMES_SHOWN])
+    more = len(found) - MAX_NAMES_SHOWN
+    return f"[{shown}{f', and {more} more' if more > 0 else ''}]"
 
 
 JOINTS = JointGroup(
-    names.JOINT_STATES, layout.JOINT_NAMES, JOINT_FIELDS, ("rad", "rad/s", "N*m")
+    names.JOINT_STATES, layout.JOINT_NAMES, JOINT_FIELDS, ("rad", "rad/s", "N*m"), optional=("effort",)
 )
 CYLINDERS = JointGroup(
-    names.CYLINDER_STATES, layout.CYLINDER_NAMES, JOINT_FIELDS, ("kPa (gauge)", "kPa/s", "N")
+    names.CYLINDER_STATES, layout.CYLINDER_NAMES, JOINT_FIELDS, ("kPa (gauge)", "kPa/s", "N"),
+    optional=("velocity",)
 )
 TACTILE = JointGroup(names.TACTILE_STATES, layout.TOUCH_SITE_NAMES, ("effort",), ("N",))
 GLOVE = JointGroup(names.GLOVE_JOINT_STATES, layout.JOINT_NAMES, ("position",), ("rad",))

@@ -12,10 +12,15 @@ the (K, k, Sigma) trajectory distribution the algorithm optimizes and exports as
 from __future__ import annotations
 
 import numpy as np
-
 from adroit_msgs_py.layout import StateLayout
 from adroit_msgs_py.payloads import LinearGaussianPolicy
-from adroit_policy_node.controller import KIND_LINEAR_GAUSSIAN, EpisodeController, Observations, check_state_dim
+
+from adroit_policy_node.controller import (
+    KIND_LINEAR_GAUSSIAN,
+    EpisodeController,
+    Observations,
+    check_state_dim,
+)
 
 KIND = KIND_LINEAR_GAUSSIAN
 
@@ -31,6 +36,7 @@ class LinearGaussianRunner:
         self.version = policy.version
         self.du = policy.du
         self.horizon: int | None = policy.horizon
+        self.sensors: dict[str, str] = {}
 
     def start_episode(self, x0: np.ndarray, obs0: Observations) -> tuple[EpisodeController, dict[str, str]]:
         return self, {}

@@ -9,10 +9,16 @@ nearest local linear-Gaussian policy then runs for the whole episode.
 from __future__ import annotations
 
 import numpy as np
-
 from adroit_msgs_py.layout import StateLayout
 from adroit_msgs_py.policy_payloads import NearestNeighborPolicySet
-from adroit_policy_node.controller import KIND_NEAREST_NEIGHBOR, EpisodeController, Observations, PolicyRefused, check_state_dim
+
+from adroit_policy_node.controller import (
+    KIND_NEAREST_NEIGHBOR,
+    EpisodeController,
+    Observations,
+    PolicyRefused,
+    check_state_dim,
+)
 from adroit_policy_node.lg_policy import LinearGaussianRunner
 
 KIND = KIND_NEAREST_NEIGHBOR
@@ -49,6 +55,7 @@ class NearestNeighborController:
         self.version = policy.version
         self.du = policy.du
         self.horizon: int | None = policy.horizon
+        self.sensors: dict[str, str] = {}
         self.local = tuple(LinearGaussianRunner(p, layout) for p in policy.policies)
 
     def select(self, x0: np.ndarray) -> int:

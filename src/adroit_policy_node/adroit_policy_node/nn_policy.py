@@ -16,8 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from torch import nn
-
 from adroit_msgs_py.layout import N_TOUCH, StateLayout
 from adroit_msgs_py.policy_payloads import (
     SELECTOR_FULL_STATE,
@@ -27,7 +25,15 @@ from adroit_msgs_py.policy_payloads import (
     timed,
     untimed,
 )
-from adroit_policy_node.controller import KIND_NEURAL_NETWORK, EpisodeController, Observations, PolicyRefused
+from adroit_sim_node.driver import SENSOR_TOUCH
+from torch import nn
+
+from adroit_policy_node.controller import (
+    KIND_NEURAL_NETWORK,
+    EpisodeController,
+    Observations,
+    PolicyRefused,
+)
 from adroit_policy_node.episode import OBS_TACTILE
 
 KIND = KIND_NEURAL_NETWORK
@@ -140,6 +146,9 @@ class NeuralNetworkController:
         self.version = policy.version
         self.du = policy.du
         self.horizon: int | None = None
+        self.sensors: dict[str, str] = (
+            {SENSOR_TOUCH: f"selector {policy.selector!r} reads the touch forces"}
+            if untimed(policy.selector) == SELECTOR_PROPRIO_TOUCH else {})
         self.network = module_from_policy(policy)
 
     def start_episode(self, x0: np.ndarray, obs0: Observations) -> tuple[EpisodeController, dict[str, str]]:

@@ -1,6 +1,6 @@
 """The 20 Hz controller node (`ros2 run adroit_policy_node policy`).
 
-Wires the sensor topics, ``policy``, ``run_episode``, ``samples``,
+Wires the sensor topics, ``policy``, the ``run_episode`` action, ``samples``,
 ``valve_commands`` and ``/diagnostics`` to `PolicySession`, the ROS-free state
 machine that decides everything below (frames, policies, episodes, counters);
 this module declares the parameters, decodes and encodes messages, runs the
@@ -8,7 +8,7 @@ timers and publishes.
 
 Timing (parameter ``timing``, docs/architecture.md, Time modes):
 
-* ``lockstep``: commands only during an episode. `run_episode` starts from the
+* ``lockstep``: commands only during an episode. A `run_episode` goal starts from the
   newest complete frame not yet used (normally the sim's frame 0 after the
   learner's ``reset``) and each further complete frame is answered exactly once;
   the final frame x_T is recorded, not answered.
@@ -16,66 +16,84 @@ Timing (parameter ``timing``, docs/architecture.md, Time modes):
   With ``sync_to_frames`` (default) the ticks are phase-locked to the arrival of
   complete frames (`FrameSyncedSchedule`), so each command is computed on a
   frame that has just arrived; a fallback check keeps the rate when no frame
-  comes. Without it a free-running timer ticks. Outside an episode, or when a
-  stream is older than ``max_sensor_age_s``, a tick sends `SAFE_COMMAND` (stale
-  sensors also end a running episode with a fault).
+  comes. Without it a free-running timer ticks. When a stream is older than
+  ``max_sensor_age_s`` a tick sends `SAFE_COMMAND` (stale sensors also end a
+  running episode with a fault). Outside an episode the valves hold
+  (`SAFE_COMMAND`) before the first episode and for ``post_episode.vent_after_s``
+  after each one, then vent (-1) until the next (`PostEpisodeValves`).
 
-Concurrency: `run_episode` is a coroutine that awaits the episode's end, so
-the node never blocks a thread, and a second request during an episode is
-answered (refused) at once. `main` spins a single-threaded executor: rclpy's
-multi-threaded executor cost three times the CPU per message here (measured
-12 % vs 40 % at 150 sensor messages/s), and every callback is short. The
+The active policy, wherever it came from (``policy`` or ``policy_file``), is
+re-published on ``active_policy`` (latched), so ``ros2 topic echo`` shows what
+runs; when it is dropped nothing is there and /diagnostics says why.
+
+The hand: the sim publishes its driver's description on ``hand_info`` (latched).
+Until it arrives the node assumes every sensor is measured; then frames need
+only the streams the hand has, observations of missing sensors are left out of
+frames and samples, and a policy that reads a missing sensor is refused (an
+active one deactivated: ``policy_version`` -1), with a message naming the sensor
+and the driver (`PolicySession.set_hand`).
+
+Diagnostics: the status's level follows the current problems (stale sensors now;
+a fault, refusal or dropped message in the last few seconds) and its message
+says what they are; the counters since the start are values.
+
+Concurrency: `run_episode` is an action (`episode_action`): its execute coroutine
+awaits the episode's end, so the node never blocks a thread, and a goal sent during
+an episode is aborted at once with the reason. `main` spins a single-threaded
+executor: rclpy's multi-threaded executor cost three times the CPU per message here
+(measured 12 % vs 40 % at 150 sensor messages/s), and every callback is short. The
 callback groups and the lock keep the node correct when it is composed into a
 multi-threaded executor.
 """
 
 from __future__ import annotations
 
-import json
 import threading
 import time
+import weakref
 from collections.abc import Callable
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.task import Future
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import Trigger
-
-from adroit_msgs_py import names, qos, sensors
 from adroit_msgs_py.layout import layout_by_name
-from adroit_msgs_py.node_main import run_node
+from adroit_msgs_py.node_base import AdroitNode
+from adroit_msgs_py.node_main import ParameterRefused, run_node
 from adroit_msgs_py.payloads import Sample
 from adroit_msgs_py.policy_payloads import decode_policy
 from adroit_msgs_py.timing import CONTROL_RATE_HZ
+from adroit_sim_node.driver import Capabilities
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from adroit_msgs_py import names, qos, sensors
 from adroit_policy_node.controller import KIND_NEURAL_NETWORK, Controller
+from adroit_policy_node.episode import FRESH_SEED, INT_MAX, episode_config
+from adroit_policy_node.episode_action import EpisodeActionServer
+from adroit_policy_node.health import LEVEL_ERROR, LEVEL_OK, LEVEL_WARN
 from adroit_policy_node.noise import DEFAULT_SIGMA_STEPS
 from adroit_policy_node.policy_files import load_policy
 from adroit_policy_node.schedule import FrameSyncedSchedule
-from adroit_policy_node.session import (
-    FRESH_SEED,
-    INT_MAX,
-    PARAM_POLICY_FILE,
-    Episode,
-    PolicySession,
-    SessionOutputs,
-    episode_config,
-    summary,
-)
+from adroit_policy_node.session import DEFAULT_VENT_AFTER_S, PARAM_POLICY_FILE, PolicySession, SessionOutputs
 
 PARAM_NOISE_SIGMA = names.PARAM_EPISODE_NOISE_SIGMA
 PARAM_FRAME_TIMEOUT = "episode.frame_timeout_s"
 PARAM_DIAGNOSTICS_PERIOD = "diagnostics_period_s"
 PARAM_SYNC_TO_FRAMES = "sync_to_frames"
+PARAM_VENT_AFTER = "post_episode.vent_after_s"
 CHECKS_PER_PERIOD = 4
 """Realtime, synced: how often per control period the fallback check runs."""
 WATCHDOG_PERIOD_S = 0.1
 """How often a lockstep episode is checked for a missing frame."""
+DIAGNOSTIC_LEVELS = {LEVEL_OK: DiagnosticStatus.OK, LEVEL_WARN: DiagnosticStatus.WARN,
+                     LEVEL_ERROR: DiagnosticStatus.ERROR}
 
 
 def _decode_joints(msg: JointState) -> tuple[int, dict]:
@@ -129,7 +147,7 @@ def _descriptor(description: str, read_only: bool = False, int_range: tuple[int,
 
 
 
-class PolicyNode(Node):
+class PolicyNode(AdroitNode):
     """The controller node; see the module docstring."""
 
     def __init__(self, **kwargs):
@@ -137,8 +155,11 @@ class PolicyNode(Node):
         self._declare_parameters()
         self.timing = self.get_parameter(names.PARAM_TIMING).value
         if self.timing not in names.TIMINGS:
-            raise ValueError(f"{names.PARAM_TIMING}: expected one of {names.TIMINGS}, got {self.timing!r}")
-        self.layout = layout_by_name(self.get_parameter(names.PARAM_STATE_LAYOUT).value)
+            raise ParameterRefused(names.PARAM_TIMING, f"expected one of {names.TIMINGS}, got {self.timing!r}")
+        try:
+            self.layout = layout_by_name(self.get_parameter(names.PARAM_STATE_LAYOUT).value)
+        except ValueError as err:
+            raise ParameterRefused(names.PARAM_STATE_LAYOUT, str(err)) from None
         # Reentrant: closing an episode publishes diagnostics, which read the same state.
         self._lock = threading.RLock()
         schedule = None
@@ -147,10 +168,11 @@ class PolicyNode(Node):
         self._session = PolicySession(
             self.layout, self.timing,
             SessionOutputs(command=self._publish_command, sample=self._publish_sample,
-                           activated=self._on_activated, log=self._log),
+                           activated=self._on_activated, deactivated=self._on_deactivated, log=self._log),
             meta={"layout": self.layout.name, "timing": self.timing, "controller": self.get_fully_qualified_name()},
             schedule=schedule,
-            max_sensor_age_s=lambda: self.get_parameter(names.PARAM_MAX_SENSOR_AGE).value)
+            max_sensor_age_s=lambda: self.get_parameter(names.PARAM_MAX_SENSOR_AGE).value,
+            vent_after_s=lambda: self.get_parameter(PARAM_VENT_AFTER).value)
         self._wire()
         self._load_policy_file()
         self.get_logger().info(
@@ -186,6 +208,9 @@ class PolicyNode(Node):
             "version of the active policy (-1: none); set by the node, not by clients"))
         self.declare_parameter(PARAM_POLICY_FILE, "", _descriptor(
             "policy file (.npz or .pt) loaded at start-up; empty: wait for the policy topic", read_only=True))
+        self.declare_parameter(PARAM_VENT_AFTER, DEFAULT_VENT_AFTER_S, _descriptor(
+            "realtime: after an episode the valves hold this long (s), then vent (-1) until the next "
+            "episode; 0 vents at once", float_range=(0.0, 86400.0)))
         self.declare_parameter(PARAM_DIAGNOSTICS_PERIOD, 1.0, _descriptor(
             "period of the /diagnostics status (s)", read_only=True, float_range=(0.05, 60.0)))
         self._version_to_set: int | None = None
@@ -196,6 +221,9 @@ class PolicyNode(Node):
             if param.name == names.PARAM_POLICY_VERSION and param.value != self._version_to_set:
                 return SetParametersResult(
                     successful=False, reason="policy_version is set by the node when a policy becomes active")
+        if any(param.name.startswith("episode.") for param in params):
+            with self._lock:  # a client preparing the next episode: hold the valves for its reset
+                self._session.post_episode.prepare()
         return SetParametersResult(successful=True)
 
     def _wire(self) -> None:
@@ -210,28 +238,41 @@ class PolicyNode(Node):
         self._commands = self.create_publisher(Float64MultiArray, names.VALVE_COMMANDS, qos.COMMAND)
         self._samples = self.create_publisher(Float64MultiArray, names.SAMPLES, qos.SAMPLES)
         self._diagnostics = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.DIAGNOSTICS)
+        self._active_policy = self.create_publisher(Float64MultiArray, names.ACTIVE_POLICY, qos.POLICY)
+        # The message each validated policy came as, until its controller is gone.
+        self._policy_messages: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         self.create_subscription(Float64MultiArray, names.POLICY, self._on_policy, qos.POLICY,
                                  callback_group=misc_group)
-        self.create_service(Trigger, names.RUN_EPISODE, self._on_run_episode,
-                            callback_group=ReentrantCallbackGroup())
+        self.create_subscription(String, names.HAND_INFO, self._on_hand_info, qos.LATCHED,
+                                 callback_group=misc_group)
+        self._episodes = EpisodeActionServer(self, self._lock, self._session, self._episode_config,
+                                             self._publish_diagnostics)
         period = self.get_parameter(PARAM_DIAGNOSTICS_PERIOD).value
-        self.create_timer(period, self._publish_diagnostics, callback_group=misc_group)
+        # Steady timers: every period here is wall time, which use_sim_time must not stop.
+        self.create_steady_timer(period, self._publish_diagnostics, callback_group=misc_group)
         if self.timing == names.TIMING_LOCKSTEP:
-            self.create_timer(WATCHDOG_PERIOD_S, self._lockstep_watchdog, callback_group=misc_group)
+            self.create_steady_timer(WATCHDOG_PERIOD_S, self._lockstep_watchdog, callback_group=misc_group)
         if self.timing == names.TIMING_REALTIME:
             period = 1.0 / self.get_parameter(names.PARAM_RATE_HZ).value
             if self._session.schedule is not None:
-                self.create_timer(period / CHECKS_PER_PERIOD, self._on_check,
-                                  callback_group=MutuallyExclusiveCallbackGroup())
+                self.create_steady_timer(period / CHECKS_PER_PERIOD, self._on_check,
+                                         callback_group=MutuallyExclusiveCallbackGroup())
             else:
-                self.create_timer(period, self._on_tick, callback_group=MutuallyExclusiveCallbackGroup())
+                self.create_steady_timer(period, self._on_tick, callback_group=MutuallyExclusiveCallbackGroup())
 
     def _load_policy_file(self) -> None:
         path = self.get_parameter(PARAM_POLICY_FILE).value
         if not path:
             return
-        # Refusing to start is the loud failure a robot operator needs: no silent fallback.
-        controller = self._session.validate(load_policy(path), self.get_parameter(names.PARAM_EPISODE_TICKS).value)
+        # Refusing to start is the loud failure a robot operator needs: no silent fallback. Whatever
+        # reading the file raises (truncated, a pickle, a directory, the wrong layout) is that refusal.
+        try:
+            policy = load_policy(path)
+            controller = self._session.validate(policy, self.get_parameter(names.PARAM_EPISODE_TICKS).value)
+            self._policy_messages[controller] = policy.to_msg()
+        except Exception as err:
+            reason = str(err) if isinstance(err, ValueError) else f"{type(err).__name__}: {err}"
+            raise ParameterRefused(PARAM_POLICY_FILE, reason) from None
         with self._lock:
             self._session.activate(controller)
         self.get_logger().info(f"loaded {controller.kind} policy v{controller.version} from {path}")
@@ -250,7 +291,18 @@ class PolicyNode(Node):
             torch.set_num_threads(1)
         self._version_to_set = int(controller.version)
         self.set_parameters([Parameter(names.PARAM_POLICY_VERSION, value=int(controller.version))])
+        message = self._policy_messages.get(controller)
+        if message is not None:
+            self._active_policy.publish(message)
         self.get_logger().info(f"active policy: {controller.kind} v{controller.version}")
+
+    def _on_deactivated(self, reason: str) -> None:
+        self._version_to_set = -1
+        self.set_parameters([Parameter(names.PARAM_POLICY_VERSION, value=-1)])
+        # A fresh publisher holds no history: a late reader of active_policy gets nothing rather
+        # than the dropped policy; /diagnostics ("active_policy") says why.
+        self.destroy_publisher(self._active_policy)
+        self._active_policy = self.create_publisher(Float64MultiArray, names.ACTIVE_POLICY, qos.POLICY)
 
     def _log(self, level: str, message: str) -> None:
         # The session throttles repeated warnings. One call site per level: rclpy keeps a context
@@ -293,6 +345,7 @@ class PolicyNode(Node):
     def _on_policy(self, msg: Float64MultiArray) -> None:
         try:
             controller = self._session.validate(decode_policy(msg), self.get_parameter(names.PARAM_EPISODE_TICKS).value)
+            self._policy_messages[controller] = msg
         except ValueError as err:  # PolicyRefused is a ValueError
             with self._lock:
                 self._session.refuse_policy(str(err))
@@ -301,35 +354,24 @@ class PolicyNode(Node):
         with self._lock:
             self._session.accept_policy(controller)
 
-    # -------------------------------------------------------------- episodes
-    async def _on_run_episode(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        done = Future()
-        with self._lock:
-            ticks = self.get_parameter(names.PARAM_EPISODE_TICKS).value
-            refusal = self._session.refusal(ticks)
-            episode = None if refusal else self._session.begin(self._episode_config(ticks), self._ended(done))
-        if episode is None:
-            return self._respond(response, summary(None, refusal, 0, 0.0))
-        await done  # completed by the frame, tick or watchdog callback that ends the episode
-        return self._respond(response, episode.summary(time.monotonic()))
+    def _on_hand_info(self, msg: String) -> None:
+        try:
+            hand = Capabilities.from_json(msg.data)
+        except ValueError as err:  # ConfigurationError (a declaration out of the contract) is one
+            with self._lock:
+                self._session.health.event("hand_info", LEVEL_WARN, f"{names.HAND_INFO} ignored: {err}")
+            self.get_logger().error(f"{names.HAND_INFO} ignored, keeping the previous description: {err}")
+        else:
+            with self._lock:
+                self._session.set_hand(hand)
+        self._publish_diagnostics()
 
-    def _episode_config(self, ticks: int):
-        return episode_config(ticks, self.get_parameter(names.PARAM_EPISODE_NOISE_SEED).value,
+    # -------------------------------------------------------------- episodes
+    def _episode_config(self):
+        return episode_config(self.get_parameter(names.PARAM_EPISODE_TICKS).value,
+                              self.get_parameter(names.PARAM_EPISODE_NOISE_SEED).value,
                               self.get_parameter(names.PARAM_EPISODE_NOISE_SCALE).value,
                               self.get_parameter(PARAM_NOISE_SIGMA).value)
-
-    def _ended(self, done: Future) -> Callable[[Episode], None]:
-        def on_end(episode: Episode) -> None:
-            done.set_result(episode.fault)
-            if episode.fault is not None:
-                self._publish_diagnostics()
-        return on_end
-
-    @staticmethod
-    def _respond(response: Trigger.Response, answer: dict) -> Trigger.Response:
-        response.success = answer["fault"] is None
-        response.message = json.dumps(answer)
-        return response
 
     # ------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:
@@ -338,7 +380,7 @@ class PolicyNode(Node):
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [DiagnosticStatus(
-            level=DiagnosticStatus.WARN if status.warn else DiagnosticStatus.OK,
+            level=DIAGNOSTIC_LEVELS[status.level],
             name=self.get_fully_qualified_name(), hardware_id="adroit_controller", message=status.message,
             values=[KeyValue(key=k, value=v) for k, v in status.values.items()])]
         self._diagnostics.publish(array)

@@ -2,8 +2,9 @@
 
 ROS-free core (importable without rclpy): `settings` (`SimSettings`, every sim
 setting, and `open_driver`), `model` (MjSpec builder), `pneumatics` (cylinder
-pressure dynamics), `scenes` (scene and initial-state data), `mocap` (sensor
-noise and the two-marker object estimate), `driver` (the `HandDriver` interface
-and its registry), `mujoco_driver`, `mock_driver`, `render` (``adroit render``).
+pressure dynamics, the first-order law), `chamber` (the chamber law: an air
+spring), `scenes` (scene and initial-state data), `mocap` (sensor noise and the
+two-marker object estimate), `driver` (the `HandDriver` interface and its
+registry), `mujoco_driver`, `mock_driver`, `render` (``adroit render``).
 The ROS wiring is `sim_node` (with `node_params`, its parameters onto `SimSettings`).
 """

@@ -12,24 +12,32 @@ hooks. Hardware cannot reset itself or advance time on request: such a driver
 leaves `supports_reset` / `supports_step` False and the base class raises
 `UnsupportedOperation` (a NotImplementedError) naming the driver and the operation.
 
+A driver declares what it offers (`capabilities`): whether it can reset and step,
+which optional sensor groups it measures (`SENSOR_GROUPS`; joint positions and
+velocities, pressures and tendon forces are always measured), and whether its
+stamps are system time or its own simulation time. What it does not measure it
+leaves None in its `HandReading`; the node then leaves it out of the messages.
+`check_reading` is the one test of a reading against those declarations.
+
 Drivers are chosen by name with `create_driver`: ``mujoco``, ``mock``, an import
 path ``package.module:Class``, or the name of an entry point in the group
-`ENTRY_POINT_GROUP`.
+`ENTRY_POINT_GROUP`. docs/drivers.md is the guide to writing one.
 """
 
 from __future__ import annotations
 
 import importlib
 import importlib.metadata
+import json
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
-
 from adroit_msgs_py.layout import N_CYLINDERS, N_JOINTS, N_MARKERS, N_TOUCH, StateLayout
 from adroit_msgs_py.state import assemble_state
+
 from adroit_sim_node.mocap import NoiseConfig, estimate_object, noisy
 from adroit_sim_node.pneumatics import PneumaticsConfig
 from adroit_sim_node.scenes import InitialState, SceneConfig, scene_config
@@ -61,6 +69,103 @@ class UnsupportedOperation(NotImplementedError):
     """The driver cannot do this operation (e.g. hardware cannot reset itself or step time)."""
 
 
+class ReadingError(ValueError):
+    """A reading breaks the contract (wrong shape, non-finite, a declared sensor missing)."""
+
+
+SENSOR_JOINT_EFFORT = "joint_effort"
+"""Net joint torques: `HandReading.joint_effort`, `joint_states` effort."""
+SENSOR_PRESSURE_RATE = "pressure_rate"
+"""dp/dt of each cylinder: `HandReading.pressure_rate_kpa_s`, `cylinder_states` velocity."""
+SENSOR_TOUCH = "touch"
+"""Touch normal forces: `HandReading.touch_n`, the `tactile_states` topic."""
+SENSOR_OBJECT_POSE = "object_pose"
+"""Motion capture of the object: `HandReading.markers` and `obj_*`, the `mocap/*` topics."""
+SENSOR_GROUPS = (SENSOR_JOINT_EFFORT, SENSOR_PRESSURE_RATE, SENSOR_TOUCH, SENSOR_OBJECT_POSE)
+"""The optional sensor groups a driver may declare in `HandDriver.measures`."""
+GROUP_FIELDS: dict[str, tuple[str, ...]] = {SENSOR_JOINT_EFFORT: ("joint_effort",), SENSOR_PRESSURE_RATE: ("pressure_rate_kpa_s",),
+                 SENSOR_TOUCH: ("touch_n",),
+                 SENSOR_OBJECT_POSE: ("markers", "obj_pos", "obj_quat_wxyz", "obj_linvel", "obj_angvel")}
+"""The `HandReading` fields of each sensor group."""
+_FIELD_SHAPES = {"q": (N_JOINTS,), "qdot": (N_JOINTS,), "pressure_kpa": (N_CYLINDERS,),
+                 "tendon_force_n": (N_CYLINDERS,), "joint_effort": (N_JOINTS,),
+                 "pressure_rate_kpa_s": (N_CYLINDERS,), "touch_n": (N_TOUCH,), "markers": (N_MARKERS, 3),
+                 "obj_pos": (3,), "obj_quat_wxyz": (4,), "obj_linvel": (3,), "obj_angvel": (3,)}
+STAMPS_SYSTEM = "system"
+"""Stamps are system time (ns since the epoch), the ROS clock of a realtime graph: hardware."""
+STAMPS_SIMULATION = "simulation"
+"""Stamps are the driver's own time from an arbitrary origin: simulations."""
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a driver offers, as the sim node reports it (parameters ``driver_info.*``, topic hand_info).
+
+    Attributes:
+        driver: the driver's name.
+        can_reset: `HandDriver.reset` restores an initial state by itself.
+        can_step: `HandDriver.step` advances time on request (lockstep).
+        measures: the optional sensor groups measured (a subset of `SENSOR_GROUPS`).
+        stamps: `STAMPS_SYSTEM` or `STAMPS_SIMULATION`.
+    """
+
+    driver: str
+    can_reset: bool
+    can_step: bool
+    measures: frozenset[str]
+    stamps: str
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.measures) - set(SENSOR_GROUPS))
+        if unknown:
+            raise ConfigurationError(f"driver {self.driver!r}: unknown sensor groups {unknown} in measures; "
+                                     f"expected some of {list(SENSOR_GROUPS)}")
+        if self.stamps not in (STAMPS_SYSTEM, STAMPS_SIMULATION):
+            raise ConfigurationError(f"driver {self.driver!r}: stamps must be {STAMPS_SYSTEM!r} or "
+                                     f"{STAMPS_SIMULATION!r}, got {self.stamps!r}")
+
+    def to_json(self) -> str:
+        """The hand_info message's text."""
+        return json.dumps({"driver": self.driver, "can_reset": self.can_reset, "can_step": self.can_step,
+                           "measures": sorted(self.measures), "stamps": self.stamps})
+
+    @classmethod
+    def from_json(cls, text: str) -> Capabilities:
+        """Parse hand_info's text; ValueError names what is wrong."""
+        try:
+            d = json.loads(text)
+            return cls(driver=str(d["driver"]), can_reset=bool(d["can_reset"]), can_step=bool(d["can_step"]),
+                       measures=frozenset(d["measures"]), stamps=str(d["stamps"]))
+        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise ValueError(f"hand_info: not a driver description: {exc}") from exc
+
+
+def check_reading(reading: HandReading, capabilities: Capabilities, has_object: bool) -> None:
+    """Raise `ReadingError` naming the field if `reading` breaks the contract.
+
+    Every field the driver measures (always q, qdot, pressure_kpa, tendon_force_n; the
+    declared groups; the object fields only in scenes with an object) must be present,
+    of its shape and finite. Fields of groups not declared are ignored (never published).
+    """
+    if not isinstance(reading, HandReading):
+        raise ReadingError(f"read() returned {type(reading).__name__}, not a HandReading")
+    if not isinstance(reading.stamp_ns, (int, np.integer)):
+        raise ReadingError(f"stamp_ns: expected an integer (ns), got {reading.stamp_ns!r}")
+    wanted = ["q", "qdot", "pressure_kpa", "tendon_force_n"]
+    for group in SENSOR_GROUPS:
+        if group in capabilities.measures and (group != SENSOR_OBJECT_POSE or has_object):
+            wanted += GROUP_FIELDS[group]
+    for name in wanted:
+        value = getattr(reading, name)
+        if value is None:
+            raise ReadingError(f"{name}: missing (the driver declares it measured)")
+        arr = np.asarray(value)
+        if arr.shape != _FIELD_SHAPES[name]:
+            raise ReadingError(f"{name}: expected shape {_FIELD_SHAPES[name]}, got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ReadingError(f"{name}: non-finite value")
+
+
 @dataclass(frozen=True)
 class DriverConfig:
     """Everything a driver is configured with.
@@ -80,13 +185,20 @@ class DriverConfig:
 class HandReading:
     """One frame of every sensor, exactly what the sim node publishes.
 
+    A field of a sensor group the driver does not measure (`SENSOR_GROUPS`) is None.
+
     Attributes:
-        stamp_ns: the driver's time of the frame, ns (simulation time for simulated drivers).
-        q, qdot, joint_effort: (24,) rad, rad/s, N*m (net tendon torque), `JOINT_NAMES` order.
-        pressure_kpa, pressure_rate_kpa_s, tendon_force_n: (40,) kPa gauge, kPa/s, N,
+        stamp_ns: the driver's time of measurement, ns (`Capabilities.stamps`: system time
+            for hardware, simulation time for simulated drivers). It must advance from one
+            reading to the next; a reading whose stamp does not is stale.
+        q, qdot: (24,) rad, rad/s, `JOINT_NAMES` order.
+        pressure_kpa, tendon_force_n: (40,) kPa gauge, N (p*A without load cells),
             `CYLINDER_NAMES` order.
-        touch_n: (21,) normal force per touch site, N, `TOUCH_SITE_NAMES` order.
-        markers: (2, 3) marker positions, m, world, `MARKER_NAMES` order; None without a tube.
+        joint_effort: (24,) N*m net tendon torque (group ``joint_effort``).
+        pressure_rate_kpa_s: (40,) kPa/s (group ``pressure_rate``).
+        touch_n: (21,) normal force per touch site, N, `TOUCH_SITE_NAMES` order (group ``touch``).
+        markers: (2, 3) marker positions, m, world, `MARKER_NAMES` order (group ``object_pose``;
+            None without a tube).
         obj_pos, obj_quat_wxyz, obj_linvel, obj_angvel: the tube's pose and twist as
             estimated from the markers (m, w-x-y-z, m/s, rad/s); None without a tube.
     """
@@ -94,11 +206,11 @@ class HandReading:
     stamp_ns: int
     q: np.ndarray
     qdot: np.ndarray
-    joint_effort: np.ndarray
     pressure_kpa: np.ndarray
-    pressure_rate_kpa_s: np.ndarray
     tendon_force_n: np.ndarray
-    touch_n: np.ndarray
+    joint_effort: np.ndarray | None = None
+    pressure_rate_kpa_s: np.ndarray | None = None
+    touch_n: np.ndarray | None = None
     markers: np.ndarray | None = None
     obj_pos: np.ndarray | None = None
     obj_quat_wxyz: np.ndarray | None = None
@@ -113,17 +225,6 @@ class HandReading:
         """The state vector x of `layout` (see adroit_msgs_py.state.assemble_state)."""
         return assemble_state(layout, self.q, self.qdot, self.pressure_kpa, self.obj_pos,
                               self.obj_quat_wxyz, self.obj_linvel, self.obj_angvel)
-
-    def check_shapes(self) -> None:
-        """Raise ValueError if any field has the wrong shape (used by the contract tests)."""
-        expected = {"q": N_JOINTS, "qdot": N_JOINTS, "joint_effort": N_JOINTS,
-                    "pressure_kpa": N_CYLINDERS, "pressure_rate_kpa_s": N_CYLINDERS,
-                    "tendon_force_n": N_CYLINDERS, "touch_n": N_TOUCH}
-        for name, size in expected.items():
-            if getattr(self, name).shape != (size,):
-                raise ValueError(f"{name}: expected shape ({size},), got {getattr(self, name).shape}")
-        if self.has_object and self.markers.shape != (N_MARKERS, 3):
-            raise ValueError(f"markers: expected shape ({N_MARKERS}, 3), got {self.markers.shape}")
 
 
 def all_finite(a: np.ndarray) -> bool:
@@ -145,6 +246,10 @@ class HandDriver(ABC):
     name: ClassVar[str] = "driver"
     supports_reset: ClassVar[bool] = False
     supports_step: ClassVar[bool] = False
+    measures: ClassVar[frozenset[str]] = frozenset()
+    """The optional sensor groups (`SENSOR_GROUPS`) this driver measures."""
+    stamps: ClassVar[str] = STAMPS_SYSTEM
+    """What `HandReading.stamp_ns` counts: `STAMPS_SYSTEM` (hardware) or `STAMPS_SIMULATION`."""
     physics_dt_s: float = 0.0
 
     def __init__(self) -> None:
@@ -175,6 +280,12 @@ class HandDriver(ABC):
     @property
     def active(self) -> bool:
         return self._state == "active"
+
+    @classmethod
+    def capabilities(cls) -> Capabilities:
+        """What this driver declares it offers (ConfigurationError if the declaration is invalid)."""
+        return Capabilities(driver=cls.name, can_reset=bool(cls.supports_reset), can_step=bool(cls.supports_step),
+                            measures=frozenset(cls.measures), stamps=cls.stamps)
 
     # -- cyclic operations ---------------------------------------------------
     def read(self) -> HandReading:
@@ -303,7 +414,7 @@ def measure(stamp_ns: int, truth: dict[str, np.ndarray], force_per_kpa: np.ndarr
 
     Args:
         truth: ``q``, ``qdot``, ``joint_effort`` (24,), ``pressure_kpa``,
-            ``pressure_rate_kpa_s`` (40,), ``touch_n`` (21,) and, with a tube,
+            ``pressure_rate_kpa_s`` (40,), ``touch_n`` (21,) if measured and, with a tube,
             ``markers`` and ``marker_vel`` (2, 3).
         force_per_kpa: (40,) tendon force per kPa (piston area * 1000), N/kPa.
         rng: the noise generator; draws happen in a fixed order (determinism).
@@ -317,8 +428,9 @@ def measure(stamp_ns: int, truth: dict[str, np.ndarray], force_per_kpa: np.ndarr
         pressure_kpa=pressure,
         pressure_rate_kpa_s=truth["pressure_rate_kpa_s"].copy(),
         tendon_force_n=pressure * force_per_kpa,
-        touch_n=np.maximum(noisy(truth["touch_n"], noise.touch_n, rng), 0.0),
     )
+    if "touch_n" in truth:
+        reading["touch_n"] = np.maximum(noisy(truth["touch_n"], noise.touch_n, rng), 0.0)
     if "markers" in truth:
         markers = noisy(truth["markers"], noise.marker_position_m, rng)
         est = estimate_object(markers, noisy(truth["marker_vel"], noise.marker_velocity_m_s, rng))

@@ -7,8 +7,11 @@ and 4 DIP-PIP coupling tendons, its 21 touch sites, no position servos, no arm,
 and 40 pull-only tendon actuators named after the cylinders. Every element is
 found by name (`adroit_msgs_py.layout`); nothing depends on element order in a file.
 
-Actuator convention: actuator `c` pulls tendon ``T_c`` with force f = ctrl >= 0 N
-(gear -1), so its joint torque is -coef * f: pulling shortens the tendon. In every
+Actuator convention: actuator `c` pulls tendon ``T_c`` with force f >= 0 N (gear -1), so
+its joint torque is -coef * f: pulling shortens the tendon. Under the first-order
+pneumatics f = ctrl; under the chamber law (`chamber`) the actuator holds the chamber's
+absolute pressure as its activation, filtered exactly towards ctrl, the valve's target
+pressure, and f = A (act - P_atm), clamped to [0, the law's largest force]. In every
 `CYLINDER_PAIRS` entry the first tendon has the positive coefficient, so the first
 cylinder drives its joint towards negative angles and the second towards positive
 angles (finger J2/J1 flexion, wrist WRJ1/WRJ0 positive, THJ3 flexion...).
@@ -41,7 +44,8 @@ from adroit_msgs_py.layout import (
 )
 from adroit_msgs_py.timing import PHYSICS_STEP_S
 from adroit_sim_node import scenes
-from adroit_sim_node.pneumatics import PneumaticsConfig
+from adroit_sim_node.chamber import CLOSED_TIME_CONSTANT_S
+from adroit_sim_node.pneumatics import ATMOSPHERE_KPA, KPA, PNEUMATICS_CHAMBER, PneumaticsConfig
 
 HAND_ROOT_BODY = "wrist"
 PALM_BODY = "palm"
@@ -110,18 +114,35 @@ def strip_unused(spec: mujoco.MjSpec) -> None:
 def add_tendon_actuators(spec: mujoco.MjSpec, pneumatics: PneumaticsConfig) -> list:
     """40 pull-only actuators, one per cylinder, on tendon ``T_<cylinder>``; returns their handles.
 
-    ctrl is the tendon force in N, limited to [0, rated force].
+    First-order law: ctrl is the tendon force in N, limited to [0, rated force]. Chamber law:
+    the activation is the chamber's absolute pressure (kPa), MuJoCo's exact first-order
+    filter (filterexact) takes it towards ctrl, the valve's target pressure (kPa absolute),
+    with the time constant in dynprm[0] (the driver sets it every step; here a closed valve),
+    and the force is A (act - P_atm), limited to [0, rated force] until the driver widens the
+    range to the law's largest force.
     """
     rated = pneumatics.rated_force_n()
+    force_per_kpa = pneumatics.piston_area_m2() * KPA
+    chamber = pneumatics.model == PNEUMATICS_CHAMBER
     handles = []
-    for name, force in zip(CYLINDER_NAMES, rated):
+    for name, force, per_kpa in zip(CYLINDER_NAMES, rated, force_per_kpa):
         act = spec.add_actuator(name=name, target=TENDON_PREFIX + name,
                                 trntype=mujoco.mjtTrn.mjTRN_TENDON)
         act.gear[0] = -1.0  # pulling shortens the tendon
-        act.gainprm[0] = 1.0
-        act.biastype = mujoco.mjtBias.mjBIAS_NONE
-        act.ctrllimited = True
-        act.ctrlrange = [0.0, float(force)]
+        if chamber:
+            act.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
+            act.dynprm[0] = CLOSED_TIME_CONSTANT_S
+            act.gainprm[0] = float(per_kpa)
+            act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+            act.biasprm[0] = -float(per_kpa) * ATMOSPHERE_KPA
+            act.ctrllimited = False  # a target pressure, never clipped
+            act.forcelimited = True  # pull-only
+            act.forcerange = [0.0, float(force)]
+        else:
+            act.gainprm[0] = 1.0
+            act.biastype = mujoco.mjtBias.mjBIAS_NONE
+            act.ctrllimited = True
+            act.ctrlrange = [0.0, float(force)]
         handles.append(act)
     return handles
 
@@ -282,6 +303,25 @@ def tendon_jacobian(model: mujoco.MjModel | None = None) -> np.ndarray:
     if model is None:
         return _default_jacobian().copy()
     return _tendon_rows(model, [TENDON_PREFIX + c for c in CYLINDER_NAMES])
+
+
+def tendon_length_range(model: mujoco.MjModel, jacobian: np.ndarray | None = None) -> np.ndarray:
+    """(40, 2) shortest and longest length of each cylinder's tendon over the joint ranges, m.
+
+    The cylinder tendons are fixed tendons, L = J q, linear in the joint angles (the rows
+    `tendon_jacobian` reads, or `jacobian` if given): each extreme is at the joint limits,
+    a sum over the joints of the smaller / larger of J lo and J hi. This is exact, and needs
+    none of the simulation with which `mj_setLengthRange` finds the range of spatial tendons.
+    The joints' coupling (DIP to PIP) is ignored: the range may be a little wider than
+    reachable.
+    """
+    J = tendon_jacobian(model) if jacobian is None else jacobian
+    joints = _ids(model, mujoco.mjtObj.mjOBJ_JOINT, JOINT_NAMES)
+    unlimited = [n for n, j in zip(JOINT_NAMES, joints) if not model.jnt_limited[j]]
+    if unlimited:
+        raise ValueError(f"tendon length range: joints without limits {unlimited}")
+    lo, hi = model.jnt_range[joints, 0], model.jnt_range[joints, 1]
+    return np.stack([np.minimum(J * lo, J * hi).sum(axis=1), np.maximum(J * lo, J * hi).sum(axis=1)], axis=1)
 
 
 @functools.lru_cache(maxsize=1)

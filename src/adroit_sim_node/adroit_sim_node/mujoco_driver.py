@@ -1,20 +1,33 @@
 """The MuJoCo driver: the pneumatic ADROIT hand of `model` with the cylinders of `pneumatics`.
 
 Per physics step the 40 tendon forces come from the exact pressure solution
-(zero-order hold over the 2 ms step); the loop body is one row copy and one
-`mj_step`, so a driver step costs about what a bare `mj_step` costs
-(bench/bench_sim.py measures the ratio).
+(zero-order hold over the 2 ms step). With the first-order law the pressures do not
+depend on the joints: the forces of a whole control period are computed ahead, and the
+loop body is one row copy and one `mj_step`. With the chamber law (`chamber`) they do, and
+MuJoCo carries them: each actuator's activation is its chamber's absolute pressure, which
+MuJoCo turns into the force and filters towards the valve's target itself. Each step is then
+`mj_step1` (positions: MjData's actuator_length is this step's -L), the chamber's compression
+to it (five numpy calls) and `mj_step2`; the two halves do exactly what `mj_step` does.
+bench/bench_sim.py measures both laws against a bare `mj_step`.
 """
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
-
-from adroit_msgs_py.layout import MARKER_NAMES, N_CYLINDERS, PAIR_FIRST_INDEX, PAIR_SECOND_INDEX
+from adroit_msgs_py.layout import (
+    MARKER_NAMES,
+    N_CYLINDERS,
+    PAIR_FIRST_INDEX,
+    PAIR_SECOND_INDEX,
+)
 from adroit_msgs_py.timing import PHYSICS_STEP_S, STEPS_PER_PERIOD
+
 from adroit_sim_node import scenes
+from adroit_sim_node.chamber import make_pneumatics, reconfigured
 from adroit_sim_node.driver import (
+    SENSOR_GROUPS,
+    STAMPS_SIMULATION,
     ConfigurationError,
     DriverConfig,
     HandDriver,
@@ -23,8 +36,8 @@ from adroit_sim_node.driver import (
     all_finite,
     measure,
 )
-from adroit_sim_node.model import TUBE_BODY, HandModel, compile_hand, tendon_jacobian
-from adroit_sim_node.pneumatics import Pneumatics
+from adroit_sim_node.model import TUBE_BODY, HandModel, compile_hand, tendon_jacobian, tendon_length_range
+from adroit_sim_node.pneumatics import ATMOSPHERE_KPA, CylinderLaw
 
 NS_PER_S = 1_000_000_000
 RESET_STEPS = STEPS_PER_PERIOD
@@ -39,6 +52,8 @@ class MujocoDriver(HandDriver):
     name = "mujoco"
     supports_reset = True
     supports_step = True
+    measures = frozenset(SENSOR_GROUPS)
+    stamps = STAMPS_SIMULATION
     physics_dt_s = PHYSICS_STEP_S
 
     def on_configure(self, config: DriverConfig) -> None:
@@ -47,9 +62,9 @@ class MujocoDriver(HandDriver):
         except ValueError as exc:  # mujoco reports compile errors as ValueError
             raise ConfigurationError(f"mujoco: cannot build scene {config.scene.name!r}: {exc}") from exc
         self.data = mujoco.MjData(self.hand.model)
-        self.pneumatics = Pneumatics(config.pneumatics, PHYSICS_STEP_S)
         self.noise = config.noise
         self._jacobian = tendon_jacobian(self.hand.model)
+        self._length_range = tendon_length_range(self.hand.model, self._jacobian)
         self._dt_ns = round(PHYSICS_STEP_S * NS_PER_S)
         self._steps = 0
         self._rng = np.random.default_rng(0)
@@ -57,6 +72,41 @@ class MujocoDriver(HandDriver):
         self._marker_sites = [mujoco.mj_name2id(self.hand.model, mujoco.mjtObj.mjOBJ_SITE, n)
                               for n in MARKER_NAMES] if self.hand.has_tube else []
         self._ctrl_cols = self.hand.actuator_ids
+        # The chamber law works on MjData's and MjModel's own arrays, as views: it needs the
+        # cylinders' actuators (and activations) in one run, in `CYLINDER_NAMES` order, as
+        # `model` adds them.
+        self._run = self._one_run(self._ctrl_cols, "actuators")
+        self._actuator_length = self.data.actuator_length[self._run]
+        self._actuator_velocity = self.data.actuator_velocity[self._run]
+        self._storage = {}
+        if self.hand.model.na:
+            acts = self._one_run(self.hand.model.actuator_actadr[self._ctrl_cols], "activations")
+            self._storage = dict(pressure_abs_kpa=self.data.act[acts], target_abs_kpa=self.data.ctrl[self._run])
+        self._install(make_pneumatics(config.pneumatics, PHYSICS_STEP_S, self._length_range, **self._storage))
+
+    @staticmethod
+    def _one_run(ids: np.ndarray, what: str) -> slice:
+        first = int(ids[0])
+        if not np.array_equal(ids, np.arange(first, first + N_CYLINDERS)):
+            raise ConfigurationError(f"mujoco: the cylinders' {what} are not in one run: {ids}")
+        return slice(first, first + N_CYLINDERS)
+
+    def _install(self, pneumatics: CylinderLaw) -> None:
+        """Drive the hand with `pneumatics` from now on: its piston areas and force bounds."""
+        m, cols = self.hand.model, self._ctrl_cols
+        self.pneumatics = pneumatics
+        if pneumatics.follows_stroke:
+            per_kpa = pneumatics.force_per_kpa
+            m.actuator_gainprm[cols, 0] = per_kpa
+            m.actuator_biasprm[cols, 0] = -per_kpa * ATMOSPHERE_KPA
+            m.actuator_forcerange[cols, 1] = pneumatics.max_force_n()  # never clipped from above
+            self._compress = pneumatics.compressor(self._actuator_length, m.actuator_dynprm[self._run, 0])
+        else:
+            m.actuator_ctrlrange[cols, 1] = pneumatics.max_force_n()
+
+    def _pose_actuator_length(self) -> np.ndarray:
+        """(40,) -L of the current pose, m (fixed tendons: L = J q)."""
+        return -(self._jacobian @ self.data.qpos[self.hand.qpos_adr])
 
     def on_activate(self) -> None:
         self.on_reset(scenes.InitialState())
@@ -65,9 +115,11 @@ class MujocoDriver(HandDriver):
         self.on_write(-np.ones(N_CYLINDERS))
 
     def on_update(self, config: DriverConfig) -> None:
-        self.pneumatics = self.pneumatics.reconfigured(config.pneumatics)
-        rated = config.pneumatics.rated_force_n()
-        self.hand.model.actuator_ctrlrange[self._ctrl_cols, 1] = rated
+        if config.pneumatics.model != self.config.pneumatics.model:
+            raise ConfigurationError("mujoco: the pneumatics model cannot change at run time "
+                                     "(each law compiles its own actuators)")
+        self._install(reconfigured(self.pneumatics, config.pneumatics, self._length_range,
+                                   self._pose_actuator_length(), **self._storage))
         self.noise = config.noise
 
     # -- reset -----------------------------------------------------------------
@@ -89,6 +141,8 @@ class MujocoDriver(HandDriver):
         pressure += initial.noise_fraction * span * rng.uniform(-1.0, 1.0, N_CYLINDERS)
         self.pneumatics.set_pressure(pressure)
         self.pneumatics.command(np.zeros(N_CYLINDERS))
+        if self.pneumatics.follows_stroke:
+            self.pneumatics.set_length(self._pose_actuator_length())
         self._rng = rng
         self._fresh = True
         # A reset takes one control period of sim time, so frame 0 of an episode never
@@ -157,6 +211,15 @@ class MujocoDriver(HandDriver):
         self.pneumatics.command(u)
 
     def on_step(self, n: int) -> None:
+        if self.pneumatics.follows_stroke:
+            self._step_chambers(n)
+        else:
+            self._step_first_order(n)
+        self._steps += n
+        self._fresh = False
+        self._check_stable()
+
+    def _step_first_order(self, n: int) -> None:
         m, d = self.hand.model, self.data
         forces = self.pneumatics.advance(n)
         ctrl = d.ctrl
@@ -165,9 +228,16 @@ class MujocoDriver(HandDriver):
         for row in forces:
             ctrl[cols] = row
             step(m, d)
-        self._steps += n
-        self._fresh = False
-        self._check_stable()
+
+    def _step_chambers(self, n: int) -> None:
+        m, d = self.hand.model, self.data
+        step1, step2, compress = mujoco.mj_step1, mujoco.mj_step2, self._compress
+        for _ in range(n):
+            step1(m, d)  # the step's positions: actuator_length = -L of this state
+            compress()  # the gas to that volume; the flow's time constant there
+            step2(m, d)  # force A (act - P_atm), the flow (act towards ctrl), integration
+        # The last step moved the pistons once more: the pressures of the pose reported.
+        self.pneumatics.compress_to(self._pose_actuator_length())
 
     def _check_stable(self) -> None:
         d = self.data
@@ -190,7 +260,7 @@ class MujocoDriver(HandDriver):
             q=d.qpos[hand.qpos_adr], qdot=d.qvel[hand.dof_adr],
             joint_effort=d.qfrc_actuator[hand.dof_adr],
             pressure_kpa=self.pneumatics.pressure_kpa,
-            pressure_rate_kpa_s=self.pneumatics.rate_kpa_s(),
+            pressure_rate_kpa_s=self.pneumatics.rate_kpa_s(self._actuator_velocity),
             touch_n=d.sensordata[hand.touch_adr],
         )
         if hand.has_tube:

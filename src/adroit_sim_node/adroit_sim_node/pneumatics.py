@@ -1,7 +1,11 @@
-"""Pneumatic cylinder dynamics (docs/sim.md, "Pneumatics").
+"""Pneumatic cylinder dynamics (docs/sim.md, "Pneumatics"): the configuration and the first-order law.
 
-Each of the 40 cylinders has a chamber pressure p (kPa gauge) driven by its valve
-command u in [-1, 1] (+1 open to supply, -1 open to exhaust, 0 closed):
+`PneumaticsConfig.model` chooses the law: `PNEUMATICS_FIRST_ORDER` (here, `Pneumatics`) or
+`PNEUMATICS_CHAMBER` (`chamber.ChamberPneumatics`: a gas volume per cylinder, an air spring).
+`chamber.make_pneumatics` builds the configured one.
+
+In the first-order law each of the 40 cylinders has a chamber pressure p (kPa gauge) driven
+by its valve command u in [-1, 1] (+1 open to supply, -1 open to exhaust, 0 closed):
 
     dp/dt = (max(u, 0) (P_s - p) - max(-u, 0) (p - P_0)) / tau
 
@@ -26,6 +30,23 @@ from adroit_msgs_py.layout import CYLINDER_NAMES, N_CYLINDERS, WRIST_CYLINDERS
 
 KPA = 1000.0
 """Pa per kPa."""
+ATMOSPHERE_KPA = 101.325
+"""Standard atmospheric pressure, kPa absolute: gauge 0. Gas compresses on absolute pressure."""
+CM3 = 1e-6
+"""m^3 per cm^3."""
+
+PNEUMATICS_FIRST_ORDER = "first_order"
+"""The first-order law: pressures follow the valves only (no air spring)."""
+PNEUMATICS_CHAMBER = "chamber"
+"""The chamber law: pressures follow the valves and the piston's stroke (an air spring)."""
+PNEUMATICS_MODELS = (PNEUMATICS_FIRST_ORDER, PNEUMATICS_CHAMBER)
+DEFAULT_PNEUMATICS_MODEL = PNEUMATICS_FIRST_ORDER
+"""The law of a sim that does not choose. first_order for now: switching it changes every
+learning figure, and is decided apart from the chamber model's introduction."""
+DEFAULT_POLYTROPIC_INDEX = 1.2
+"""n of p V^n = const. Charging a 1-3 cm^3 chamber in tens of ms is nearly adiabatic (1.4);
+over the seconds of a held posture the gas exchanges heat with the metal walls (towards 1.0,
+isothermal). One constant cannot follow that relaxation; 1.2 lies between the two."""
 
 IS_WRIST = np.array([c in WRIST_CYLINDERS for c in CYLINDER_NAMES])
 """(40,) True for the 4 wrist cylinders, in `CYLINDER_NAMES` order."""
@@ -45,6 +66,14 @@ class PneumaticsConfig:
         wrist_force_n: wrist tendon force at supply pressure, N.
         pretension_fraction: initial pressure of every cylinder as a fraction of
             P_s, so that no tendon is slack at reset.
+        model: the law, one of `PNEUMATICS_MODELS`.
+        polytropic_index: n of the chamber law, in [1.0 (isothermal), 1.4 (adiabatic)].
+        finger_dead_volume_cm3, wrist_dead_volume_cm3: the chamber law's gas volume at the
+            end of the stroke (tendon at its longest), cm^3: the tubing from the valve in the
+            forearm, the valve's port and the cylinder's end clearance. Defaults: fingers
+            (10.3 mm bore) 150 mm of 2.5 mm tubing, 0.74 cm^3, + 0.06 cm^3; wrist (17.5 mm
+            bore) 150 mm of 4 mm tubing, 1.9 cm^3, + 0.1 cm^3. Against full strokes of
+            0.5-2.9 cm^3 (fingers, 6-34 mm) and 3-6 cm^3 (wrist, 13-25 mm).
     """
 
     supply_pressure_kpa: float = 500.0
@@ -53,9 +82,18 @@ class PneumaticsConfig:
     finger_force_n: float = 42.0
     wrist_force_n: float = 120.0
     pretension_fraction: float = 0.25
+    model: str = DEFAULT_PNEUMATICS_MODEL
+    polytropic_index: float = DEFAULT_POLYTROPIC_INDEX
+    finger_dead_volume_cm3: float = 0.8
+    wrist_dead_volume_cm3: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("supply_pressure_kpa", "time_constant_s", "finger_force_n", "wrist_force_n"):
+        if self.model not in PNEUMATICS_MODELS:
+            raise ValueError(f"model: expected one of {PNEUMATICS_MODELS}, got {self.model!r}")
+        if not 1.0 <= self.polytropic_index <= 1.4:
+            raise ValueError(f"polytropic_index: expected [1.0, 1.4], got {self.polytropic_index}")
+        for name in ("supply_pressure_kpa", "time_constant_s", "finger_force_n", "wrist_force_n",
+                     "finger_dead_volume_cm3", "wrist_dead_volume_cm3"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name}: expected a positive finite value, got {value}")
@@ -72,23 +110,22 @@ class PneumaticsConfig:
         """(40,) piston areas, m^2: rated force / supply pressure."""
         return self.rated_force_n() / (self.supply_pressure_kpa * KPA)
 
+    def dead_volume_m3(self) -> np.ndarray:
+        """(40,) chamber volumes at the end of the stroke, m^3."""
+        return np.where(IS_WRIST, self.wrist_dead_volume_cm3, self.finger_dead_volume_cm3) * CM3
 
-class Pneumatics:
-    """The 40 chamber pressures and their exact per-step update.
 
-    Attributes:
-        pressure_kpa: (40,) current pressures, kPa gauge (read-only use; set with `set_pressure`).
+class CylinderLaw:
+    """What both pressure laws share: the command held, piston areas and forces.
+
+    A law sets `config`, `_u` (the valve commands) and `_force_per_kpa`, and has `pressure_kpa`.
+    `follows_stroke` tells the laws apart: whether the pressures depend on the tendon lengths.
     """
 
-    def __init__(self, config: PneumaticsConfig, dt_s: float):
-        """`dt_s`: the physics step, s."""
-        self.config = config
-        self.dt_s = dt_s
-        self.pressure_kpa = np.full(N_CYLINDERS, config.exhaust_pressure_kpa)
-        self._force_per_kpa = config.piston_area_m2() * KPA
-        self._u = np.zeros(N_CYLINDERS)
-        self._series_cache: dict[int, np.ndarray] = {}
-        self.command(self._u)
+    follows_stroke: bool
+    config: PneumaticsConfig
+    _u: np.ndarray
+    _force_per_kpa: np.ndarray
 
     @property
     def u(self) -> np.ndarray:
@@ -100,12 +137,40 @@ class Pneumatics:
         """(40,) tendon force per kPa of chamber pressure (piston area * 1000), N/kPa."""
         return self._force_per_kpa
 
-    def reconfigured(self, config: PneumaticsConfig) -> "Pneumatics":
-        """A copy under `config` that keeps the current pressures (clipped) and command."""
-        other = Pneumatics(config, self.dt_s)
-        other.set_pressure(self.pressure_kpa)
-        other.command(self._u)
-        return other
+    def force_n(self, pressure_kpa: np.ndarray | None = None) -> np.ndarray:
+        """(40,) tendon forces p * A, N (of the current pressure unless given)."""
+        p = self.pressure_kpa if pressure_kpa is None else pressure_kpa
+        return p * self._force_per_kpa
+
+    def pretension_kpa(self) -> np.ndarray:
+        """(40,) the uniform pre-tension pressure, kPa."""
+        c = self.config
+        return np.full(N_CYLINDERS, c.pretension_fraction * c.supply_pressure_kpa)
+
+    def pressure_for_force(self, force_n: np.ndarray) -> np.ndarray:
+        """(40,) pressures (kPa) giving tendon forces `force_n` (N)."""
+        return np.asarray(force_n, dtype=np.float64) / self._force_per_kpa
+
+
+class Pneumatics(CylinderLaw):
+    """The first-order law: the 40 chamber pressures and their exact per-step update.
+
+    Attributes:
+        pressure_kpa: (40,) current pressures, kPa gauge (read-only use; set with `set_pressure`).
+    """
+
+    follows_stroke = False
+    """The pressures do not depend on the tendon lengths: forces can be computed ahead (`advance`)."""
+
+    def __init__(self, config: PneumaticsConfig, dt_s: float):
+        """`dt_s`: the physics step, s."""
+        self.config = config
+        self.dt_s = dt_s
+        self.pressure_kpa = np.full(N_CYLINDERS, config.exhaust_pressure_kpa)
+        self._force_per_kpa = config.piston_area_m2() * KPA
+        self._u = np.zeros(N_CYLINDERS)
+        self._series_cache: dict[int, np.ndarray] = {}
+        self.command(self._u)
 
     def set_pressure(self, pressure_kpa: np.ndarray) -> None:
         """Set all pressures (kPa), clipped to [P_0, P_s]."""
@@ -147,20 +212,10 @@ class Pneumatics:
         series *= self._force_per_kpa
         return series
 
-    def rate_kpa_s(self) -> np.ndarray:
-        """(40,) dp/dt at the current pressure and command, kPa/s."""
+    def rate_kpa_s(self, actuator_velocity: np.ndarray | None = None) -> np.ndarray:
+        """(40,) dp/dt at the current pressure and command, kPa/s (the piston's motion plays no part)."""
         return -self._rate * (self.pressure_kpa - self._target)
 
-    def force_n(self, pressure_kpa: np.ndarray | None = None) -> np.ndarray:
-        """(40,) tendon forces p * A, N (of the current pressure unless given)."""
-        p = self.pressure_kpa if pressure_kpa is None else pressure_kpa
-        return p * self._force_per_kpa
-
-    def pretension_kpa(self) -> np.ndarray:
-        """(40,) the uniform pre-tension pressure, kPa."""
-        c = self.config
-        return np.full(N_CYLINDERS, c.pretension_fraction * c.supply_pressure_kpa)
-
-    def pressure_for_force(self, force_n: np.ndarray) -> np.ndarray:
-        """(40,) pressures (kPa) giving tendon forces `force_n` (N)."""
-        return np.asarray(force_n, dtype=np.float64) / self._force_per_kpa
+    def max_force_n(self) -> np.ndarray:
+        """(40,) the largest tendon force of the law, N: the rated force (p never exceeds P_s)."""
+        return self.config.rated_force_n()

@@ -24,7 +24,7 @@ from adroit_msgs_py import names
 from adroit_sim_node import scenes
 from adroit_sim_node.driver import DriverConfig, HandDriver, resolve_driver
 from adroit_sim_node.mocap import NoiseConfig
-from adroit_sim_node.pneumatics import PneumaticsConfig
+from adroit_sim_node.pneumatics import PNEUMATICS_MODELS, PneumaticsConfig
 
 NOISE_FIELD_PREFIX = "noise."
 """Prefix of the `PARAMETERS` fields that are fields of `SimSettings.noise` (a `NoiseConfig`)."""
@@ -69,6 +69,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(names.PARAM_SUPPLY_PRESSURE, "supply_pressure_kpa", "supply pressure P_s, kPa gauge",
                   (50.0, 1000.0)),
     ParameterSpec(names.PARAM_TIME_CONSTANT, "time_constant_s", "cylinder time constant tau, s", (0.002, 1.0)),
+    ParameterSpec(names.PARAM_PNEUMATICS_MODEL, "pneumatics_model", "law of the cylinder pressures: "
+                  "first_order (valves only) | chamber (valves and piston stroke: an air spring)",
+                  read_only=True),
     ParameterSpec(names.PARAM_FINGER_FORCE, "finger_force_n", "finger tendon force at supply pressure, N",
                   (1.0, 200.0)),
     ParameterSpec(names.PARAM_WRIST_FORCE, "wrist_force_n", "wrist tendon force at supply pressure, N",
@@ -78,6 +81,14 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(names.PARAM_RESET_MATCH_TIMEOUT, "reset_match_timeout_s", "lockstep: longest a reset "
                   "waits for every discovered subscriber of the sensor topics (and one of joint_states) "
                   "to be matched before it publishes frame 0, s", (0.0, 60.0)),
+    ParameterSpec(names.PARAM_DRIVER_TIMEOUT, "driver_timeout_s", "deadline of a driver read or write, s; "
+                  "a call past it is a driver failure", (0.001, 10.0)),
+    ParameterSpec(names.PARAM_DRIVER_RESET_TIMEOUT, "driver_reset_timeout_s", "deadline of a driver reset "
+                  "(and of its configuration at start-up), s", (0.01, 600.0)),
+    ParameterSpec(names.PARAM_DRIVER_FAULT_LIMIT, "driver_fault_limit", "driver failures in a row (late, "
+                  "raising, bad or stale readings) that make a fault: vent, report, publish nothing", (1, 1000)),
+    ParameterSpec(names.PARAM_HOMING_TIMEOUT, "homing_timeout_s", "a driver that cannot reset: longest "
+                  "a reset servoes the joints towards the initial posture, s", (0.5, 600.0)),
     ParameterSpec(names.PARAM_INITIAL_POSE, "hand_pose", "initial hand pose: " + " | ".join(scenes.HAND_POSES)
                   + " ('' = the scene's default)"),
     ParameterSpec(names.PARAM_INITIAL_HEADING, "heading_rad", "initial tube heading (yaw about world z), rad",
@@ -113,8 +124,13 @@ class SimSettings:
         publish_rate_hz: realtime sensor publish rate, Hz.
         supply_pressure_kpa, time_constant_s, finger_force_n, wrist_force_n: the pneumatics
             (`PneumaticsConfig`).
+        pneumatics_model: the law of the pressures, one of `pneumatics.PNEUMATICS_MODELS`
+            (`PneumaticsConfig.model`).
         command_timeout_s: realtime watchdog, s.
         reset_match_timeout_s: lockstep reset's wait for matched subscribers, s.
+        driver_timeout_s, driver_reset_timeout_s: deadlines of driver calls, s.
+        driver_fault_limit: failures in a row that make a driver fault.
+        homing_timeout_s: longest homing of a driver that cannot reset, s.
         hand_pose: the initial pose, a name in `scenes.HAND_POSES`, or "" for the scene's default.
         heading_rad: the tube's initial heading (yaw about world z), rad, in [-pi, pi].
         noise_fraction: initial-state noise, fraction of each variable's range, in [0, 0.5].
@@ -129,10 +145,15 @@ class SimSettings:
     publish_rate_hz: float = 100.0
     supply_pressure_kpa: float = _PNEUMATICS.supply_pressure_kpa
     time_constant_s: float = _PNEUMATICS.time_constant_s
+    pneumatics_model: str = _PNEUMATICS.model
     finger_force_n: float = _PNEUMATICS.finger_force_n
     wrist_force_n: float = _PNEUMATICS.wrist_force_n
     command_timeout_s: float = 0.5
     reset_match_timeout_s: float = 5.0
+    driver_timeout_s: float = 0.1
+    driver_reset_timeout_s: float = 10.0
+    driver_fault_limit: int = 5
+    homing_timeout_s: float = 15.0
     hand_pose: str = ""
     heading_rad: float = 0.0
     noise_fraction: float = 0.0
@@ -151,6 +172,9 @@ class SimSettings:
             raise ValueError("driver: expected a driver name, got ''")
         if self.timing not in names.TIMINGS:
             raise ValueError(f"timing: expected one of {names.TIMINGS}, got {self.timing!r}")
+        if self.pneumatics_model not in PNEUMATICS_MODELS:
+            raise ValueError(f"pneumatics_model: expected one of {PNEUMATICS_MODELS}, "
+                             f"got {self.pneumatics_model!r}")
         scenes.scene_config(self.scene, self.gravity)  # scene, gravity and their combination
         if self.hand_pose and self.hand_pose not in scenes.HAND_POSES:
             raise ValueError(f"hand_pose: unknown pose {self.hand_pose!r}; expected one of "
@@ -163,7 +187,8 @@ class SimSettings:
             scene=scenes.scene_config(self.scene, self.gravity),
             pneumatics=PneumaticsConfig(
                 supply_pressure_kpa=self.supply_pressure_kpa, time_constant_s=self.time_constant_s,
-                finger_force_n=self.finger_force_n, wrist_force_n=self.wrist_force_n),
+                finger_force_n=self.finger_force_n, wrist_force_n=self.wrist_force_n,
+                model=self.pneumatics_model),
             noise=self.noise,
         )
 

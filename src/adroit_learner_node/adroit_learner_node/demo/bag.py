@@ -11,8 +11,9 @@ per type, encoding ``ros2msg`` with the full concatenated ``.msg`` definition
 (`msgdef`); one channel per topic, message encoding ``cdr``, channel metadata
 ``offered_qos_profiles`` and ``topic_type_hash``; per message
 ``log_time`` = DDS reception time (system clock, ns), ``publish_time`` = the
-header stamp for stamped types, else the DDS source timestamp, ``sequence`` =
-the publisher's sequence number; chunked (zstd), written as chunks fill and
+send time, the DDS source timestamp (the publisher's system clock, ns), on every
+topic as rosbag2 writes it (the header stamp, sim time in lockstep, stays in
+the message), ``sequence`` = the publisher's sequence number; chunked (zstd), written as chunks fill and
 flushed every second; on close a ``rosbag2`` Metadata record
 (`rosbag2_meta`), then the summary (schemas, channels, statistics, indexes)
 and the footer. Ctrl-C (SIGINT), SIGTERM and ``--duration`` all end in that
@@ -41,7 +42,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from adroit_learner_node.demo import rosbag2_meta as meta
 from adroit_learner_node.demo.msgdef import SCHEMA_ENCODING, full_definition
-from adroit_learner_node.demo.topics import DEMO_TOPICS, NAMESPACE_KEY, DemoTopic, has_header, resolve
+from adroit_learner_node.demo.topics import DEMO_TOPICS, NAMESPACE_KEY, DemoTopic, resolve
 
 CHUNK_SIZE = 768 * 1024
 """Bytes of messages per MCAP chunk (libmcap's and so rosbag2's default)."""
@@ -223,19 +224,19 @@ class DemoRecorder:
     def _subscribe(self, name: str, topic: DemoTopic, offers: list[TopicEndpointInfo]) -> None:
         self._writer.add_topic(name, topic.type_name, [o.qos_profile for o in offers],
                                str(offers[0].topic_type_hash))
-        callback = self._make_callback(name, has_header(topic.msg_type))
+        callback = self._make_callback(name)
         self._subscriptions[name] = self._node.create_subscription(
             topic.msg_type, name, callback, request_qos(o.qos_profile for o in offers), raw=True)
         del self._pending[name]
         self._node.get_logger().info(f"recording {name} ({topic.type_name})")
 
-    def _make_callback(self, name: str, stamped: bool) -> Callable[[bytes, dict], None]:
+    def _make_callback(self, name: str) -> Callable[[bytes, dict], None]:
         clock = self._node.get_clock()
 
         def on_message(data: bytes, info: dict) -> None:
             received = info.get("received_timestamp") or clock.now().nanoseconds
-            stamp = header_stamp_ns(data) if stamped else None
-            published = stamp if stamp is not None else (info.get("source_timestamp") or received)
+            # The send time on every topic, one clock across topics, as rosbag2 records it.
+            published = info.get("source_timestamp") or received
             sequence = (info.get("publication_sequence_number") or 0) & _UINT32  # MCAP's field is 32-bit
             self._writer.write(name, data, received, published, sequence)
 

@@ -2,7 +2,7 @@
 
 A person sees the tube lying on the table and moves their hand; the glove
 reports their joint angles q^c(t), and the teleop mapping (paper eq. 2,
-`adroit_policy_node.teleop.TeleopMapping`) turns them into valve commands. This
+`adroit_sim_node.joint_servo.JointServo`) turns them into valve commands. This
 operator plays the human strategy of the paper's figure 10 as glove angles over
 time. It reads only what a person could see: the tube's initial heading on the
 table (one angle). It does not see forces, pressures or the tube's later motion,
@@ -52,18 +52,18 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
 from adroit_msgs_py.geometry import heading_distance_deg
 from adroit_msgs_py.layout import HAND_OBJECT
 from adroit_msgs_py.timing import CONTROL_PERIOD_S
+from adroit_sim_node.joint_servo import JointServo
+from adroit_sim_node.model import tendon_jacobian
+from adroit_sim_node.scenes import hand_pose
+from adroit_sim_node.settings import SimSettings, open_driver
+
 from adroit_learner_node.demo.library import LIBRARY_PATH, LibraryEntry, load_library
 from adroit_learner_node.demo.strategy import DEMO_DURATION_S, Strategy
 from adroit_learner_node.demo.trajectory import DemoTrajectory
 from adroit_learner_node.sample_source import EpisodeRequest
-from adroit_policy_node.teleop import TeleopMapping
-from adroit_sim_node.model import tendon_jacobian
-from adroit_sim_node.scenes import hand_pose
-from adroit_sim_node.settings import SimSettings, open_driver
 
 FINGERS = ("FF", "MF", "RF", "LF")
 SPREAD_SIGN = {"FF": -1.0, "MF": -0.3, "RF": 0.3, "LF": 1.0}
@@ -181,7 +181,7 @@ def demonstrate(heading_rad: float, operator: ScriptedOperator | None = None,
     driver = open_driver(sim)
     driver.reset(sim.initial_state(draw=0))
     try:
-        return play_demonstration(driver, operator, TeleopMapping(tendon_jacobian()), heading_rad)
+        return play_demonstration(driver, operator, JointServo(tendon_jacobian()), heading_rad)
     finally:
         driver.deactivate()
 

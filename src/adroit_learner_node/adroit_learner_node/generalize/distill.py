@@ -45,14 +45,19 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
-from scipy.linalg import block_diag
-from torch import nn
-
-from adroit_msgs_py.layout import StateLayout
+from adroit_msgs_py.layout import COMMAND_LIMIT, StateLayout
 from adroit_msgs_py.payloads import LinearGaussianPolicy, Sample
 from adroit_msgs_py.policy_payloads import SELECTORS, NeuralNetworkPolicy
-from adroit_policy_node.episode import COMMAND_LIMIT, OBS_TACTILE
-from adroit_policy_node.nn_policy import MLPConfig, build_mlp, feature_dim, features, policy_from_module
+from adroit_policy_node.episode import OBS_TACTILE
+from adroit_policy_node.nn_policy import (
+    MLPConfig,
+    build_mlp,
+    feature_dim,
+    features,
+    policy_from_module,
+)
+from scipy.linalg import block_diag
+from torch import nn
 
 MIN_INPUT_STD = 1e-6
 """Features whose training spread is below this (e.g. a touch sensor never touched) are scaled by 1."""

@@ -29,10 +29,12 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
-
-from adroit_msgs_py import layout as layouts
 from adroit_msgs_py.geometry import tube_axis
 from adroit_msgs_py.layout import N_CYLINDERS, StateLayout
+from adroit_sim_node.joint_servo import JointServo
+from adroit_sim_node.model import tendon_jacobian
+from adroit_sim_node.settings import SimSettings
+
 from adroit_learner_node.algorithm.config import LearnerConfig
 from adroit_learner_node.algorithm.costs import pickup_demo_cost, pickup_scratch_cost
 from adroit_learner_node.algorithm.init_policy import demo_controller
@@ -41,9 +43,7 @@ from adroit_learner_node.algorithm.lqg import LinearGaussianController
 from adroit_learner_node.demo.operator import DEMO_DURATION_S, ScriptedOperator
 from adroit_learner_node.demo.replay import load_demo
 from adroit_learner_node.tasks.spec import TaskSpec, check_variant
-from adroit_policy_node.teleop import TeleopMapping
-from adroit_sim_node.model import tendon_jacobian
-from adroit_sim_node.settings import SimSettings
+from adroit_msgs_py import layout as layouts
 
 VARIANTS = ("demo", "scratch")
 
@@ -183,7 +183,7 @@ def teleop_controller(glove: np.ndarray, layout, variance: float, mapping=None):
     demonstration's commands (the paper's initialization); away from them it keeps the
     operator's corrections, where replaying the commands open-loop does not.
     """
-    mapping = mapping or TeleopMapping(tendon_jacobian())
+    mapping = mapping or JointServo(tendon_jacobian())
     glove = np.asarray(glove, float)
     if glove.ndim != 2 or glove.shape[1] != mapping.jacobian.shape[1] or not np.all(np.isfinite(glove)):
         raise ValueError(f"glove: expected a finite (T, {mapping.jacobian.shape[1]}) array, got {glove.shape}")

@@ -14,19 +14,23 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from adroit_msgs_py.layout import HAND_OBJECT
+from adroit_sim_node.driver import SimulationUnstable
+from adroit_sim_node.joint_servo import JointServo
+from adroit_sim_node.model import tendon_jacobian
+
 from adroit_learner_node.demo.library import Floor
-from adroit_learner_node.demo.operator import ScriptedOperator, pickup_settings, play_demonstration
+from adroit_learner_node.demo.operator import (
+    ScriptedOperator,
+    pickup_settings,
+    play_demonstration,
+)
 from adroit_learner_node.demo.replay import replay_policy
 from adroit_learner_node.demo.strategy import Strategy
 from adroit_learner_node.demo.trajectory import DemoTrajectory
 from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.sample_source import EpisodeRequest
 from adroit_learner_node.tasks import pickup
-from adroit_policy_node.teleop import TeleopMapping
-from adroit_sim_node.driver import SimulationUnstable
-from adroit_sim_node.model import tendon_jacobian
 
 RESTING_HEIGHT_M = 0.025
 """Height of the tube's center lying on the table (its radius)."""
@@ -43,7 +47,7 @@ class Rehearsal:
     def __init__(self, held: bool = False):
 
         self.source = InProcessSampleSource(pickup_settings(0.0), HAND_OBJECT)
-        self.mapping = TeleopMapping(tendon_jacobian())
+        self.mapping = JointServo(tendon_jacobian())
         self.held = held
         self._scored: dict[tuple, tuple | None] = {}
         """The teleop rollouts of the last `score` (and the `successes` since), by (strategy, heading,

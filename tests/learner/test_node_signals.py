@@ -1,0 +1,46 @@
+"""SIGTERM and SIGINT end every node of the graph with exit status 0 (the sim's in tests/sim)."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import pytest
+
+from rosgraph import NodeProcess, TestNode, wait_for
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
+
+NODES = [  # package, executable, node name, parameters
+    ("adroit_policy_node", "policy", "policy", {"timing": "realtime"}),
+    ("adroit_policy_node", "teleop", "teleop", {"timing": "realtime"}),
+    ("adroit_learner_node", "operator", "scripted_operator", {}),
+    # No worker answers: the learner is stopped while it waits for one.
+    ("adroit_learner_node", "learner", "learner", {"workers": ["/nobody"], "output_dir": "OUT"}),
+]
+
+
+@pytest.fixture(scope="module")
+def observer():
+    from rosgraph import allocate_module_domain_id
+
+    domain = allocate_module_domain_id()
+    node = TestNode(domain, name="signals_observer")
+    yield domain, node
+    node.close()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize("package, executable, node_name, params", NODES, ids=[n[1] for n in NODES])
+def test_a_node_stops_with_exit_status_0(observer, tmp_path, sig, package, executable, node_name, params):
+    domain, node = observer
+    params = {k: (str(tmp_path / "run") if v == "OUT" else v) for k, v in params.items()}
+    ns = f"/s{sig.value}{executable}"
+    proc = NodeProcess(package, executable, domain, namespace=ns, params=params)
+    try:
+        assert wait_for(lambda: (node_name, ns) in node.node.get_node_names_and_namespaces(), 60), proc.log()
+        assert proc.alive(), proc.log()
+        os.killpg(proc.proc.pid, sig)
+        assert proc.proc.wait(20) == 0, proc.log()
+    finally:
+        proc.stop()

@@ -44,3 +44,27 @@ def test_a_node_stops_with_exit_status_0(observer, tmp_path, sig, package, execu
         assert proc.proc.wait(20) == 0, proc.log()
     finally:
         proc.stop()
+
+
+SECOND_SIGNAL_AFTER_S = 0.05
+"""Inside the stop's cleanup or the interpreter's exit, both of which take ~0.2 s here."""
+
+
+@pytest.mark.parametrize("package, executable, node_name, params", [NODES[0], NODES[3]], ids=["policy", "learner"])
+def test_a_second_sigint_during_the_stop_is_ignored(observer, tmp_path, package, executable, node_name, params):
+    """An impatient second Ctrl-C must not cut the cleanup short (exit -2, the valves left as they were)."""
+    import time
+
+    domain, node = observer
+    params = {k: (str(tmp_path / "run") if v == "OUT" else v) for k, v in params.items()}
+    ns = f"/twice{executable}"
+    proc = NodeProcess(package, executable, domain, namespace=ns, params=params)
+    try:
+        assert wait_for(lambda: (node_name, ns) in node.node.get_node_names_and_namespaces(), 60), proc.log()
+        os.killpg(proc.proc.pid, signal.SIGINT)
+        time.sleep(SECOND_SIGNAL_AFTER_S)
+        if proc.alive():
+            os.killpg(proc.proc.pid, signal.SIGINT)
+        assert proc.proc.wait(20) == 0, proc.log()
+    finally:
+        proc.stop()

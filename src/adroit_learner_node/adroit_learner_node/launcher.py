@@ -88,6 +88,7 @@ class NodeProcess:
             cmd += ["-p", f"{name}:={ros_arg_value(value)}"]
         log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(log_path, "ab")
+        self._interrupted = False
         self.proc = subprocess.Popen(
             cmd, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True,
             preexec_fn=_die_with_parent,
@@ -103,8 +104,9 @@ class NodeProcess:
         return "\n".join(text[-lines:])
 
     def interrupt(self) -> None:
-        """Send SIGINT (the node shuts down cleanly); `stop` waits for it."""
-        if self.alive():
+        """Send SIGINT once (the node shuts down cleanly); `stop` waits for it."""
+        if self.alive() and not self._interrupted:
+            self._interrupted = True
             os.killpg(self.proc.pid, signal.SIGINT)
 
     def stop(self, timeout: float = 10.0) -> None:

@@ -33,7 +33,7 @@ from adroit_learner_node.run import LearningRun, RunSettings, check_run_dir, lea
 from adroit_learner_node.sample_source import PlacementGate, RosSampleSource
 from adroit_learner_node.tasks import make_task, pickup
 from adroit_msgs_py import names, qos
-from adroit_msgs_py.node_main import dump_stacks_on_sigusr1
+from adroit_msgs_py.node_main import StopSignals, dump_stacks_on_sigusr1
 
 _S, _I, _B = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_BOOL
 _D = ParameterType.PARAMETER_DOUBLE
@@ -171,6 +171,7 @@ class LearnerNode(Node):
 
 def main(args=None) -> int:
     dump_stacks_on_sigusr1()
+    stops = StopSignals()
     rclpy.init(args=args)
     node = LearnerNode()
     executor = MultiThreadedExecutor(num_threads=4)
@@ -183,6 +184,7 @@ def main(args=None) -> int:
         run.run()
         node.get_logger().info(f"done: {node.p(names.PARAM_OUTPUT_DIR)}")
     except (KeyboardInterrupt, Exception) as exc:  # a failure is reported; the CLI shows the reason
+        stops.cleaning_up()
         if isinstance(exc, (KeyboardInterrupt, ExternalShutdownException)) or not rclpy.ok():
             # SIGINT or SIGTERM (whatever call it interrupted): an orderly stop, not a failure;
             # the checkpoint of the last finished iteration is on disk.
@@ -191,12 +193,14 @@ def main(args=None) -> int:
             node.get_logger().error(f"learning failed: {type(exc).__name__}: {exc}")
             code = 1
     finally:
+        stops.cleaning_up()
         if run is not None:
             run.source.close()
         executor.shutdown()
         spinner.join(5)
         node.destroy_node()
         rclpy.try_shutdown()
+        stops.finished()
     return code
 
 

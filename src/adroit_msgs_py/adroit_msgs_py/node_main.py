@@ -9,7 +9,9 @@ CPU per message (measured: a lockstep round trip of ~2 ms single-threaded
 against ~5-100 ms multi-threaded). Ctrl-C and an external shutdown end it
 cleanly (exit 0), SIGTERM as SIGINT (rclpy's signal handlers shut the context
 down); a callback caught mid-publish by that shutdown ("context is invalid") is
-part of the shutdown, not a failure.
+part of the shutdown, not a failure. Only the first SIGINT or SIGTERM counts: one that arrives
+while the node cleans up (an impatient second Ctrl-C, a launcher's follow-up) is ignored, so it
+cannot cut short the driver's deactivate that vents the valves (`StopSignals`).
 
 A node that cannot start with its configuration says why in one line on stderr and exits with
 code 2 (`EXIT_REFUSED`), without a traceback: `ParameterRefused` (what `node_base.AdroitNode`
@@ -51,6 +53,35 @@ def dump_stacks_on_sigusr1() -> None:
     faulthandler.register(signal.SIGUSR1, all_threads=True)
 
 
+class StopSignals:
+    """SIGINT and SIGTERM stop the process once: the first raises KeyboardInterrupt in the main
+    thread (Python's own SIGINT behaviour, also ending a sleep or a wait); any later one, or one
+    after `cleaning_up`, is ignored. Installed before ``rclpy.init``, whose signal handlers shut
+    the context down and then call these. A cleanup that hangs is ended by SIGKILL."""
+
+    def __init__(self):
+        self.stopping = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum, frame) -> None:
+        if not self.stopping:
+            self.stopping = True
+            raise KeyboardInterrupt
+
+    def cleaning_up(self) -> None:
+        """The process is stopping for another reason (a shutdown, an error): ignore the signals."""
+        self.stopping = True
+
+    def finished(self) -> None:
+        """After ``rclpy.try_shutdown``: ignore them at the OS level too. The interpreter's exit puts
+        back the default action of a signal with a Python handler, and a late SIGINT would then
+        kill the process mid-teardown (exit -2, or a crash inside the DDS library)."""
+        self.stopping = True
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+
+
 def refusal_line(program: str, exc: BaseException) -> str:
     """The one line a node prints when it refuses to start."""
     return " ".join(f"{program}: refused to start: {exc}".split())
@@ -60,6 +91,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              refusals: tuple[type[BaseException], ...] = ()) -> int:
     """Create the node with `factory`, spin it until shutdown, and clean up; returns the exit code."""
     dump_stacks_on_sigusr1()
+    stops = StopSignals()
     rclpy.init(args=args)
     node = None
     try:
@@ -82,7 +114,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
             return 0  # the start-up or a callback interrupted by the shutdown (SIGTERM or SIGINT)
         raise
     finally:
+        stops.cleaning_up()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        stops.finished()
     return 0

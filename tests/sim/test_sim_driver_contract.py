@@ -23,6 +23,7 @@ from adroit_sim_node.driver_check import CHECKS, PASS, SKIP, run_checks
 from adroit_sim_node.mocap import NoiseConfig
 from adroit_sim_node.mock_driver import MockDriver
 from adroit_sim_node.mujoco_driver import MujocoDriver
+from adroit_sim_node.pneumatics import PNEUMATICS_MODELS, PneumaticsConfig
 
 from adroit_sim_node import scenes
 
@@ -80,15 +81,25 @@ def test_builtin_driver_passes_the_contract_kit(kit, driver_name, scene, check):
     assert result.outcome == (PASS if applies else SKIP), result.line()
 
 
-def test_pressure_step_response_reaches_63_percent_at_tau(driver_name):
-    driver = make(driver_name)
+@pytest.mark.parametrize("law", PNEUMATICS_MODELS)
+def test_pressure_step_response_reaches_63_percent_at_tau(driver_name, law):
+    """The first-order law: every cylinder at tau. The chamber law: tau holds at mid-stroke, so the
+    median cylinder; a shorter chamber fills faster, a longer one slower (tests/sim/test_sim_chamber)."""
+    driver = create_driver(driver_name)
+    driver.configure(DriverConfig(scene=scenes.scene_config(scenes.POSITIONING), noise=NoiseConfig.zero(),
+                                  pneumatics=PneumaticsConfig(model=law)))
+    driver.activate()
     driver.write(-np.ones(40))
     driver.step(500)  # vent fully
     p0 = driver.read().pressure_kpa
     driver.write(np.ones(40))
     driver.step(10)  # tau = 20 ms
     fraction = (driver.read().pressure_kpa - p0) / (500.0 - p0)
-    np.testing.assert_allclose(fraction, 0.632, atol=0.05)
+    if driver.pneumatics.follows_stroke:
+        assert np.median(fraction) == pytest.approx(0.632, abs=0.05)
+        assert np.all((fraction > 0.4) & (fraction < 0.95)), fraction
+    else:
+        np.testing.assert_allclose(fraction, 0.632, atol=0.05)
 
 
 @pytest.mark.parametrize("joint", ACTUATED_JOINTS)

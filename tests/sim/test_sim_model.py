@@ -12,7 +12,7 @@ from adroit_sim_node import model, scenes
 from adroit_sim_node.driver import DriverConfig
 from adroit_sim_node.mocap import NoiseConfig
 from adroit_sim_node.mujoco_driver import MujocoDriver
-from adroit_sim_node.pneumatics import PneumaticsConfig
+from adroit_sim_node.pneumatics import PNEUMATICS_CHAMBER, PNEUMATICS_MODELS, PneumaticsConfig
 
 SCENE_CASES = [(scenes.POSITIONING, scenes.GRAVITY_AGAINST), (scenes.POSITIONING, scenes.GRAVITY_ASSISTED),
                (scenes.ROTATION, scenes.GRAVITY_AGAINST), (scenes.PICKUP, scenes.GRAVITY_AGAINST)]
@@ -32,8 +32,9 @@ def test_scene_steps_2s_under_random_valves_without_warning(scene, gravity):
     assert np.isfinite(reading.q).all() and reading.has_object == (scene != scenes.POSITIONING)
 
 
-def test_model_has_the_contract_structure():
-    hand = model.compile_hand(scenes.scene_config(scenes.ROTATION), PneumaticsConfig())
+@pytest.mark.parametrize("law", PNEUMATICS_MODELS)
+def test_model_has_the_contract_structure(law):
+    hand = model.compile_hand(scenes.scene_config(scenes.ROTATION), PneumaticsConfig(model=law))
     m = hand.model
     assert m.opt.timestep == PHYSICS_STEP_S == 0.002
     assert STEPS_PER_PERIOD == 25
@@ -42,7 +43,11 @@ def test_model_has_the_contract_structure():
         assert tuple(np.round(m.joint(j).range, 3)) == JOINT_LIMITS[j]
     for c in CYLINDER_NAMES:  # pull-only: force in [0, rated], shortening the tendon
         act = m.actuator(c)
-        assert act.gear[0] == -1 and act.ctrlrange[0] == 0 and act.trnid[0] == m.tendon("T_" + c).id
+        assert act.gear[0] == -1 and act.trnid[0] == m.tendon("T_" + c).id
+        if law == PNEUMATICS_CHAMBER:  # the control is a target pressure; the force is limited
+            assert not act.ctrllimited and act.forcelimited and act.forcerange[0] == 0
+        else:  # the control is the force itself
+            assert act.ctrllimited and act.ctrlrange[0] == 0
     assert m.body(model.HAND_ROOT_BODY).parentid == m.body(model.MOUNT_BODY).id
     assert m.body(model.MOUNT_BODY).parentid == 0  # fixed base: no joint above the wrist
     assert m.opt.noslip_iterations == 0

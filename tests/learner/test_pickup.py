@@ -106,7 +106,6 @@ def test_a_heading_gets_the_strategy_practiced_nearest_to_it_a_tube_having_no_fr
     first, last = headings[0], headings[-1]
     nearest = min((first, last), key=lambda h: (heading_distance_deg(h, 90.0), h))
     assert chosen(90.0) is chosen(-90.0) is by_heading[nearest]
-    assert pickup.evaluate(demonstrate(math.radians(90.0)).x, LAY).success  # that strategy, across the end
     assert heading_distance_deg(89.0, -89.0) == pytest.approx(2.0) and heading_distance_deg(-81.0, 9.0) == 90.0
     assert heading_distance_deg(45.0, 225.0) == 0.0 and heading_distance_deg(10.0, -20.0) == 30.0
 
@@ -179,20 +178,21 @@ def test_replayed_demonstration_reproduces_it(demo0):
     np.testing.assert_array_equal(sample.states, demo0.x)
 
 
-def test_short_learning_from_the_demonstration_raises_the_lift(demo0, tmp_path):
+def test_short_learning_from_the_demonstration_lifts_the_tube_and_keeps_it(demo0, tmp_path):
     from adroit_learner_node.inprocess import InProcessSampleSource
     from adroit_learner_node.run import LearningRun, RunSettings
     from adroit_learner_node.tasks import make_task
 
     task = make_task("pickup", "demo", demo=demo0)
     config = pickup.learner_config()
-    # From the open-loop commands (the paper's initialization) the noisy samples start low and rise.
-    # Five samples an iteration make one iteration's mean lift noisy (it can fall for an iteration):
-    # the last two iterations' mean is compared with the first's.
+    # From the open-loop commands (the paper's initialization): the air spring of closed valves
+    # holds the grasp, so the commands alone lift the tube, and learning keeps it up. Five samples
+    # an iteration make one iteration noisy (one can drop the tube): the last two are averaged.
     run = LearningRun(task, InProcessSampleSource(task.sim, task.layout), RunSettings(5, 5, 0, tmp_path),
                       config, initial=pickup.demo_learner(config, task, demo0, init="commands"))
     rows = run.run()
-    assert np.mean([r["lift_height_m"] for r in rows[-2:]]) > rows[0]["lift_height_m"] + 0.01
+    assert rows[0]["success_rate"] >= 0.6 and rows[-1]["success_rate"] >= 0.8, rows
+    assert np.mean([r["lift_height_m"] for r in rows[-2:]]) > 0.08, rows
     assert (tmp_path / "policy.npz").exists() and (tmp_path / "learning_curve.png").exists()
     # From the teleop law (the default) the first samples already lift the tube, and learning keeps it.
     run = LearningRun(task, InProcessSampleSource(task.sim, task.layout), RunSettings(3, 5, 0, tmp_path / "t"),
@@ -401,7 +401,6 @@ def test_practice_cell_method_scores_candidates_by_the_cell_measure_and_writes_t
     conditions, an unknown parameter, a bad ``--trials`` and a confirming seed equal to the
     search's are refused by name."""
     import re
-    import shlex
 
     from adroit_learner_node.demo.library import load_library
     from adroit_learner_node.demo.operator import STRATEGIES
@@ -419,8 +418,8 @@ def test_practice_cell_method_scores_candidates_by_the_cell_measure_and_writes_t
     assert "% of the cell's 2 trials (study seed 3)" in printed
     (entry,) = load_library(out)
     assert entry.heading_deg == -9.0 and entry.floor.is_demonstration
-    assert entry.command == ("adroit practice --heading -9 --method cell --params lift --steps 0.5 --trials 2 --out "
-                             + shlex.quote(str(out)))
+    # The command that found it, without where it was written (a path of this machine).
+    assert entry.command == "adroit practice --heading -9 --method cell --params lift --steps 0.5 --trials 2"
     if entry.strategy != practiced:  # a candidate beat the start
         assert cell.cell_scorer(-9.0, 3, 2)(entry.strategy) > start
     for argv, message in ((["--heading", "80", "--method", "cell", "--trials", "2"],

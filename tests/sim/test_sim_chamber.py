@@ -342,4 +342,4 @@ def test_the_parameter_chooses_the_law_of_both_drivers_and_refuses_other_values(
         d.deactivate()
     with pytest.raises(ValueError, match="^pneumatics_model: .*'isothermal'"):
         SimSettings(pneumatics_model="isothermal")
-    assert SimSettings().pneumatics_model == "first_order"  # the default, for now
+    assert SimSettings().pneumatics_model == "chamber"  # the default: closed valves hold a posture

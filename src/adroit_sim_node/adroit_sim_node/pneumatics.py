@@ -40,9 +40,9 @@ PNEUMATICS_FIRST_ORDER = "first_order"
 PNEUMATICS_CHAMBER = "chamber"
 """The chamber law: pressures follow the valves and the piston's stroke (an air spring)."""
 PNEUMATICS_MODELS = (PNEUMATICS_FIRST_ORDER, PNEUMATICS_CHAMBER)
-DEFAULT_PNEUMATICS_MODEL = PNEUMATICS_FIRST_ORDER
-"""The law of a sim that does not choose. first_order for now: switching it changes every
-learning figure, and is decided apart from the chamber model's introduction."""
+DEFAULT_PNEUMATICS_MODEL = PNEUMATICS_CHAMBER
+"""The law of a sim that does not choose: the chamber, as a real pneumatic hand behaves (closed
+valves hold a posture). first_order stays for comparison."""
 DEFAULT_POLYTROPIC_INDEX = 1.2
 """n of p V^n = const. Charging a 1-3 cm^3 chamber in tens of ms is nearly adiabatic (1.4);
 over the seconds of a held posture the gas exchanges heat with the metal walls (towards 1.0,

@@ -3,33 +3,47 @@
 # adds or replaces an entry; superseded strategies are deleted (git keeps them).
 strategies:
 - heading_deg: -81.0
-  note: grasps with the wrist turned clockwise to its limit and turns the tube back toward x while lifting; the second of two searches over its cell, from the strategy found with --turn 0.69
-  command: adroit practice --heading -81 --budget 300 --offsets -8 -4 0 4 8 --noise 0.01 --seeds 1 2 --seed 11
+  note: grasps with the wrist turned clockwise to its limit, turns the tube back toward x while lifting and once more after, the little finger's metacarpal cupped
+  command: adroit practice --heading -81 --budget 100 --offsets -8 -4 0 4 8 --noise 0.01 --seeds 1 2 --seed 11
   floor:
-    rate: 1.0
-    offsets_deg: [0.0]
-    seeds: [0]
-    noise: 0.0
+    rate: 0.8
+    offsets_deg: [-8.0, -4.0, 0.0, 4.0, 8.0]
+    seeds: [1, 2]
+    noise: 0.01
   parameters:
     wrist_dev: -0.524
-    thumb_opp: 0.5260552941200606
-    thumb_flex: 1.0354981196940731
-    thumb_j1: -0.06172017974303069
+    thumb_opp: 0.11406735134478208
+    thumb_flex: 1.1109655833118228
+    thumb_j1: -0.002786125269687273
     thumb_j0: -0.6687851509995437
-    thumb_s: 2.60598700203749
-    curl_mcp: 0.7262265645832134
+    thumb_s: 2.842587596016181
+    curl_mcp: 0.838174793784128
     curl_pip: 1.571
     curl_start_s: 0.13338346842476326
-    curl_s: 0.7871663343535182
-    wrist_flex: 0.1775666236099782
-    spread: 0.10738089969615336
+    curl_s: 0.717086878298012
+    wrist_flex: 0.23102024788388342
+    spread: 0.13304634176749255
     lift: -0.785
-    lift_start_s: 2.930301266670205
-    lift_s: 1.7382709587764982
+    lift_start_s: 2.7886095428123974
+    lift_s: 1.5597487162943924
     turn: 0.6990000000000001
-    turn_start_s: 3.665283447831371
-    turn_s: 0.7967534103723208
-    lf_cup: 0.013631034600718045
+    turn_start_s: 4.059393311541434
+    turn_s: 0.9406066884585664
+    lf_cup: 0.5553862901511127
+    regrasp_s: 0.337978954589076
+    open_mcp: 0.3132270074115277
+    open_pip: 0.3154777332926948
+    thumb2_opp: 1.047
+    thumb2_flex: 1.309
+    close_s: 0.8045849811193118
+    close_pip: 1.4892324440420808
+    turn2: 0.30614668930271227
+    turn2_start_s: 4.782078919761158
+    turn2_s: 0.2494663733612223
+    gait_stagger_s: -0.02742474860866385
+    roll: 0.03149451739340076
+    roll_start_s: 4.847623020462848
+    roll_s: 0.548589078355077
 - heading_deg: -63.0
   note: grasps with the wrist turned clockwise, turns it back while lifting and once more later (turn2), the fingers' curl tilted across the palm (gait_tilt), then rolls the held tube (roll); the search's 35th candidate
   command: adroit practice --heading -63 --budget 35 --offsets -9 -5 0 3 5 7 9 --noise 0.01 --seeds 5 6 7 --seed 31 --held --start <the -63 entry it replaced>
@@ -224,133 +238,138 @@ strategies:
     turn_s: 0.4565585165929792
     lf_cup: 0.002453114731114696
 - heading_deg: 45.0
-  note: the thumb under the palm, the little finger's metacarpal cupped, the wrist turned clockwise at 2.3 s, the fingers curled in a gait; its first turn refined by the cell search on study seed 3
-  command: adroit practice --heading 45 --method cell --params turn2 turn2_start_s turn2_s turn turn_start_s turn_s regrasp_start_s regrasp_s lift lift_start_s wrist_dev wrist_flex thumb2_opp thumb2_flex open_mcp close_start_s curl_start_s thumb_s spread --no-confirm --workers 2
+  note: the little finger's metacarpal cupped, the fingers curled in a gait, the wrist turned clockwise at 2.3 s and again at 3.9 s
+  command: 'adroit practice --heading 45 --budget 400 --offsets -4 0 4 --noise 0.01 --seeds 1 --seed 47 --start <the best of: adroit practice --heading 45 --method cma --budget 25 --offsets -4 0 4 --noise 0.01 --seeds 1 --seed 46 --turn 0.45>'
   floor:
-    rate: 0.7
-    offsets_deg: [-8.0, -4.0, 0.0, 4.0, 8.0]
-    seeds: [1, 2]
+    rate: 0.3333333333333333
+    offsets_deg: [-4.0, 0.0, 4.0]
+    seeds: [1]
     noise: 0.01
   parameters:
-    wrist_dev: -0.10166616073480653
-    thumb_opp: 1.0277123621927564
-    thumb_flex: 1.100448716413267
+    wrist_dev: 0.022888271148513578
+    thumb_opp: 0.7890908620066805
+    thumb_flex: 0.6674897402882835
     thumb_j1: 0.524
-    thumb_j0: -0.5005242616824399
-    thumb_s: 1.7371506626319744
-    curl_mcp: 1.5020461190689944
-    curl_pip: 1.571
-    curl_start_s: 1.2335149915679486
-    curl_s: 0.5281136854802604
-    wrist_flex: -0.009315993195043927
-    spread: 0.3
-    lift: -0.09878436100727371
-    lift_start_s: 4.0
-    lift_s: 0.5
-    turn: -0.2723338392651935
-    turn_start_s: 2.313688672832907
-    turn_s: 0.44999999999999996
-    lf_cup: 0.46517616072549456
-    regrasp_start_s: 5.87777676396946
-    regrasp_s: 0.7913355339801909
-    open_mcp: 0.28957757113839255
-    open_pip: 0.8811130123447862
-    thumb2_opp: -0.32460858413374905
-    thumb2_flex: 1.2241582177538743
-    close_s: 0.7364728062317691
-    close_mcp: 1.3357178081921357
-    close_pip: 1.2496675627704654
-    turn2: -0.13774236238882923
-    turn2_start_s: 4.308125787763237
-    turn2_s: 0.2
-    gait_tilt: -0.03311238625054914
-    gait_stagger_s: 0.3223732855502319
+    thumb_j0: -0.7603810576163135
+    thumb_s: 2.844552511255647
+    curl_mcp: 1.571
+    curl_pip: 0.8764137834036632
+    curl_start_s: 0.6778866770437011
+    curl_s: 0.7313047632675569
+    wrist_flex: 0.2071601128169646
+    spread: 0.16208966212082004
+    lift: 0.1365887895831038
+    lift_start_s: 3.2177411768521473
+    lift_s: 1.0468643785015606
+    turn: -0.4194067576107105
+    turn_start_s: 2.2953685209753396
+    turn_s: 0.35528774618740133
+    lf_cup: 0.559205722496181
+    regrasp_start_s: 5.9774485913873034
+    regrasp_s: 0.6325164046588664
+    open_mcp: 0.32323333032169854
+    open_pip: 1.4166059599495504
+    thumb2_opp: -0.9719581032864776
+    thumb2_flex: 0.22495913730117562
+    close_s: 0.7670499602472431
+    close_mcp: 0.9580713082130109
+    close_pip: 0.8743005190137945
+    turn2: -0.6425789729398654
+    turn2_start_s: 3.9081878538060697
+    turn2_s: 1.2876318657054104
+    gait_tilt: 0.10081401002495567
+    gait_stagger_s: 1.0
+    roll: -0.04075726095117034
+    roll_start_s: 5.231600119949073
+    roll_s: 0.5153021011543459
 - heading_deg: 63.0
-  note: 'a regrasp: the first curl moves the tube, the fingers reopen and close again while the wrist turns twice (a ratchet), then the fingers roll the held tube toward x'
-  command: adroit practice --heading 63 --method cell --params roll roll_start_s roll_s --workers 2 --start <the +63 entry it replaced, with roll -0.6 from 4.7 s>
+  note: a regrasp at 1.2 s while the wrist turns twice (a ratchet), then the fingers roll the held tube toward x
+  command: 'adroit practice --heading 63 --budget 300 --offsets -4 0 4 --noise 0.01 --seeds 1 --seed 64 --held --start <the best of: adroit practice --heading 63 --budget 300 --offsets -4 0 4 --noise 0.01 --seeds 1 --seed 63 --held>'
   floor:
-    rate: 0.5
-    offsets_deg: [-8.0, -4.0, 0.0, 4.0, 8.0]
-    seeds: [1, 2]
+    rate: 0.6666666666666666
+    offsets_deg: [-4.0, 0.0, 4.0]
+    seeds: [1]
     noise: 0.01
   parameters:
     wrist_dev: -0.524
-    thumb_opp: -0.6053706434725172
-    thumb_flex: 0.6742405706716279
-    thumb_j1: 0.223317987050873
-    thumb_j0: -0.6366341615223182
-    thumb_s: 0.4308413259352251
-    curl_mcp: 0.8837181366514326
-    curl_pip: 0.5424104895147516
-    curl_start_s: 0.08737478886135867
-    curl_s: 1.4261329477383309
+    thumb_opp: -0.8333216197458824
+    thumb_flex: 1.3000193272565197
+    thumb_j1: 0.19910578107763988
+    thumb_j0: -1.2703535059898747
+    thumb_s: 0.5368639907127374
+    curl_mcp: 0.2299930154995078
+    curl_pip: 0.45405031928066447
+    curl_start_s: 0.0
+    curl_s: 1.192716673221778
     wrist_flex: 0.611
-    spread: -0.294063579150813
-    lift: -0.5536996795368413
-    lift_start_s: 3.975863227284518
-    lift_s: 0.713744492106404
-    turn: 0.2768773835376349
-    turn_start_s: 3.2943100619237975
-    turn_s: 0.9524742091494013
-    lf_cup: 0.0272191274809956
-    regrasp_start_s: 2.936358559633712
-    regrasp_s: 0.2
-    open_mcp: 0.5410712253656759
-    open_pip: 0.33636911084924737
-    thumb2_opp: 1.047
-    thumb2_flex: 0.3942598849719148
-    close_start_s: 4.440551978133436
-    close_s: 0.5286842038179009
-    close_mcp: 1.0949689448798194
-    close_pip: 0.6574865898339806
-    turn2: -0.65
-    turn2_start_s: 4.358745199407875
-    turn2_s: 0.7649514176433584
-    roll: -0.6
-    roll_start_s: 4.55
+    spread: -0.2985172905435456
+    lift: -0.785
+    lift_start_s: 4.0
+    lift_s: 0.6429166157972972
+    turn: 0.4197528240793397
+    turn_start_s: 2.4478267322977842
+    turn_s: 0.3
+    lf_cup: 0.4590905040593304
+    regrasp_start_s: 1.235812795733858
+    regrasp_s: 1.2348108602723582
+    open_mcp: 0.6010285443779666
+    open_pip: 0.20104761482415928
+    thumb2_opp: -0.23259083333665814
+    thumb2_flex: 0.0
+    close_s: 0.6010228175654957
+    close_mcp: 1.3660814340405043
+    close_pip: 0.4696193692222385
+    turn2: -0.7
+    turn2_start_s: 4.622408900521334
+    turn2_s: 0.3823718896558041
+    gait_tilt: 0.1742214244575979
+    gait_stagger_s: 0.9502596512187177
+    roll: -0.7839322175111916
+    roll_start_s: 4.567473251686235
+    roll_s: 0.8616096458776358
 - heading_deg: 81.0
-  note: the wrist at its clockwise limit and turned back before the grasp, a regrasp that closes the fingers hard and in a gait, then the held tube rolled; searched at 85-89 deg
-  command: adroit practice --heading 81 --budget 1500 --offsets 4 6 8 --noise 0.01 --seeds 1 --seed 23 --held --start <the first search's best, its close_mcp set to 1.2>
+  note: the wrist at its clockwise limit and turned back before the grasp, a regrasp that closes the fingers hard and in a gait, then the held tube rolled; searched at 81-89 deg
+  command: 'adroit practice --heading 81 --budget 300 --offsets 0 4 8 --noise 0.01 --seeds 1 --seed 25 --held --start <the best of: adroit practice --heading 81 --budget 250 --offsets 0 4 8 --noise 0.01 --seeds 1 --seed 24 --held --turn 0.69>'
   floor:
-    rate: 0.6
-    offsets_deg: [-8.0, -4.0, 0.0, 4.0, 8.0]
-    seeds: [1, 2]
+    rate: 0.3333333333333333
+    offsets_deg: [0.0, 4.0, 8.0]
+    seeds: [1]
     noise: 0.01
   parameters:
-    wrist_dev: -0.49121149624945576
-    thumb_opp: -0.5143847792077475
-    thumb_flex: 1.309
+    wrist_dev: -0.5003468874975742
+    thumb_opp: -0.39598965507486167
+    thumb_flex: 1.293551610863115
     thumb_j1: 0.09813821850493372
-    thumb_j0: -1.2403227043516192
-    thumb_s: 0.3
-    curl_mcp: 0.42340776667403257
-    curl_pip: 0.5423627634857189
-    curl_start_s: 0.05899012139934187
-    curl_s: 0.964290111371581
-    wrist_flex: 0.41234843078431044
-    spread: -0.20719829055085143
-    lift: -0.7373173887158713
+    thumb_j0: -0.9892706691944064
+    thumb_s: 0.6883300063728581
+    curl_mcp: 0.7896126759649554
+    curl_pip: 0.13909210828769097
+    curl_start_s: 0.1942895344456781
+    curl_s: 0.858936402781155
+    wrist_flex: 0.31375703190993176
+    spread: -0.19957321837755285
+    lift: -0.5979938476429929
     lift_start_s: 4.0
-    lift_s: 0.5557965582642983
+    lift_s: 0.5
     turn: 0.4292846929860766
-    turn_start_s: 2.0
-    turn_s: 0.8751768611149239
+    turn_start_s: 2.175413737268331
+    turn_s: 0.41006608439001857
     lf_cup: 0.11267056186255071
-    regrasp_start_s: 1.1452505738427385
-    regrasp_s: 1.2777388130982186
+    regrasp_start_s: 1.5442068982566362
+    regrasp_s: 1.5
     open_mcp: 0.7513082718411856
-    open_pip: 0.14394742737883165
+    open_pip: 0.033130529860951954
     thumb2_opp: 0.02132367185931422
-    thumb2_flex: 0.0
-    close_start_s: 5.517999422767897
-    close_s: 0.2
-    close_mcp: 1.2
-    close_pip: 0.5564812522615402
-    turn2: -0.479123104945573
-    turn2_start_s: 4.953404396921426
-    turn2_s: 0.43047836071594525
-    gait_tilt: -0.02280744791804512
-    gait_stagger_s: 1.0
-    roll: -0.5701020024978404
-    roll_start_s: 4.38775942949988
+    thumb2_flex: 0.1578699768596374
+    close_start_s: 5.020833357620485
+    close_s: 0.6572943852577587
+    close_mcp: 1.3026816208317689
+    close_pip: 0.5332372492214894
+    turn2: -0.47349176182459934
+    turn2_start_s: 4.525719713899577
+    turn2_s: 0.35207505071812134
+    gait_tilt: 0.31437222984974783
+    gait_stagger_s: 0.7722184577306099
+    roll: -0.43097223953800223
+    roll_start_s: 4.32997881992688
     roll_s: 0.5292372697232093

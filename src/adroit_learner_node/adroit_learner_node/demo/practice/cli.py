@@ -221,7 +221,7 @@ def command_line(args: argparse.Namespace) -> str:
     add_arguments(parser)
     words = ["adroit", "practice"]
     for action in parser._actions:
-        if not action.option_strings or action.dest == "help":
+        if not action.option_strings or action.dest in ("help", "out"):  # where it is written changes nothing
             continue
         value = getattr(args, action.dest, action.default)
         if value == action.default:

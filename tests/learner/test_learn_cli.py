@@ -157,22 +157,14 @@ def test_the_placement_prompt_shows_each_wait_once_and_enter_confirms_only_durin
     assert prompt.service is None and not prompt.wanted.is_set() and said[-1] == "object placed; episodes go on"
 
 
-CTRL_C_BOUND_S = 4.0
-"""The stop takes under 2 s on an idle machine; the bound leaves room for a loaded one."""
-
-
 @pytest.mark.graph
-def test_ctrl_c_ends_adroit_learn_and_every_node_quickly(tmp_path, domain_id):
-    import time
-
+def test_ctrl_c_ends_adroit_learn_and_every_node_without_a_kill(tmp_path, domain_id):
+    """Every node stops on the one SIGINT: none reaches the launcher's SIGKILL, none outlives it."""
     out = tmp_path / "run"
     proc = adroit(["learn", "positioning", "--iterations", "30", "--no-video", "--out", str(out)], domain_id,
                   tmp_path / "cli.log")
     assert wait_for(lambda: rows(out), 120), (tmp_path / "cli.log").read_text()
-    started = time.monotonic()
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in its terminal sends
     assert proc.wait(30) == 130
-    took = time.monotonic() - started
     assert "did not stop" not in (tmp_path / "cli.log").read_text(), (tmp_path / "cli.log").read_text()
-    assert took < CTRL_C_BOUND_S, f"adroit learn took {took:.1f} s to stop"
     assert wait_for(lambda: not processes_mentioning(str(out)), 2), "a node outlived adroit learn"

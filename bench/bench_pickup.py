@@ -29,12 +29,12 @@ from adroit_policy_node.policy_files import save_policy
 from results import recorded
 
 
-def learn(variant: str, demo, out: Path, iterations: int, seed: int = 0) -> Path:
+def learn(variant: str, demo, out: Path, iterations: int, seed: int = 0, init: str = "teleop") -> Path:
     task = make_task("pickup", variant, demo=demo)
     config = pickup.learner_config()
-    initial = pickup.demo_learner(config, task, demo) if variant == "demo" else None
+    initial = pickup.demo_learner(config, task, demo, init) if variant == "demo" else None
     run = LearningRun(task, InProcessSampleSource(task.sim, task.layout),
-                      RunSettings(iterations, 5, seed, out), config, initial=initial)
+                      RunSettings(iterations, 5, seed, out, demo_init=init), config, initial=initial)
     for row in run.run():
         print(f"  {variant} it {row['iteration']}: cost {row['cost_mean']:.1f}, samples' success "
               f"{row['success_rate']:.1f}, lift {row['lift_height_m']:.3f} m", flush=True)
@@ -57,6 +57,8 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--learn-seeds", type=int, nargs="+", default=[0],
                         help="learner seeds of the runs from the demonstration (the trials are the same)")
+    parser.add_argument("--init", choices=pickup.DEMO_INITS, default="teleop",
+                        help="the runs' first controller: the demonstration's teleop law or its commands")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
@@ -70,7 +72,7 @@ def main() -> None:
                "replay": success_over(replay, args.out / "map_replay.png", args.trials, "replayed demonstration")}
     for seed in args.learn_seeds:
         suffix = "" if seed == args.learn_seeds[0] else f"_seed{seed}"
-        learned = learn("demo", demo, args.out / f"from_demo{suffix}", args.iterations, seed)
+        learned = learn("demo", demo, args.out / f"from_demo{suffix}", args.iterations, seed, args.init)
         results[f"learned{suffix}"] = success_over(learned, args.out / f"map_learned{suffix}.png", args.trials,
                                                    f"learned from demo (seed {seed})")
     scratch = learn("scratch", None, args.out / "from_scratch", args.iterations)

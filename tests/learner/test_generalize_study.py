@@ -158,6 +158,16 @@ def test_reduced_study_writes_every_artifact_and_resumes(tmp_path, monkeypatch):
     assert local_learning(default_job)[1].traj_opt.over_budget == "keep"
     with pytest.raises(ValueError, match="over_budget"):
         replace(settings, over_budget="sometimes")
+    # local_init: commands (teleop is the default) starts each local policy from its demonstration's
+    # commands, the open-loop replay's mean (the paper's initialization).
+    assert job.init == "teleop" and np.any(local_learning(job)[2].policy().K)
+    commands_job = Study(replace(settings, local_init="commands")).learning_jobs()[0]
+    first = local_learning(commands_job)[2].policy()
+    demo = load_demo_npz(commands_job.demo)
+    assert commands_job.init == "commands" and not np.any(first.K)
+    assert np.max(np.abs(first.k - np.asarray(demo.u)[:len(first.k)])) <= 1e-12
+    with pytest.raises(ValueError, match="local_init"):
+        replace(settings, local_init="replay")
     assert "`learn_cell: true`" in report
     # The networks' data start over each condition's cell too (nn_data_cell).
     # Each episode starts at its own heading (within the initial-state noise, which moves the tube too).

@@ -201,6 +201,46 @@ def test_short_learning_from_the_demonstration_lifts_the_tube_and_keeps_it(demo0
     assert rows[0]["success_rate"] >= 0.6 and rows[-1]["lift_height_m"] > 0.08
 
 
+def test_init_commands_starts_from_the_demonstrations_commands_and_teleop_from_its_law(demo0, tmp_path):
+    """`adroit learn pickup --demo F --init commands`: the first controller's mean is the
+    demonstration's commands (the paper's initialization); `teleop`, the default, is its teleop law."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from adroit_learner_node.cli import build_parser
+    from adroit_learner_node.learn import learner_params
+    from adroit_learner_node.learner_node import LearnerNode
+    from adroit_learner_node.tasks import make_task
+
+    task = make_task("pickup", "demo", demo=demo0)
+    config = pickup.learner_config()
+    firsts = {}
+    for argv in (["--init", "commands"], []):
+        args = build_parser("learn").parse_args(["learn", "pickup", "--demo", "demo.mcap", "--iterations", "10", *argv])
+        params = learner_params(args, task, tmp_path, ["/adroit"])
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        try:  # the learner node reads the command line's choice as its parameter
+            node = LearnerNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+            init = node.run_settings().demo_init
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=context)
+        firsts[init] = pickup.demo_learner(config, task, demo0, init).policy()
+    commands = np.asarray(demo0.u)[:task.horizon]
+    assert np.max(np.abs(firsts["commands"].k - commands)) <= 1e-12 and not np.any(firsts["commands"].K)
+    teleop = firsts["teleop"]
+    assert np.any(teleop.K)  # feedback on the joints: not the open-loop commands
+    mean_along_demo = np.einsum("tij,tj->ti", teleop.K, np.asarray(demo0.x)[:task.horizon]) + teleop.k
+    assert np.max(np.abs(np.clip(mean_along_demo, -1, 1) - commands)) < 1e-6  # along the demonstration
+    with pytest.raises(ValueError, match="--init: only a run from a demonstration"):
+        from adroit_learner_node.learn import resolve_task
+        resolve_task(build_parser("learn").parse_args(["learn", "pickup", "--init", "commands"]))
+    with pytest.raises(ValueError, match="demo_init: expected one of teleop, commands"):
+        from adroit_learner_node.run import RunSettings
+        RunSettings(1, 1, 0, tmp_path, demo_init="replay")
+
+
 def test_evaluation_is_deterministic_for_a_seed(demo0, tmp_path):
     from adroit_learner_node.demo.replay import replay_policy
     from adroit_policy_node.policy_files import save_policy

@@ -44,6 +44,7 @@ def finished_run(tmp_path_factory):
     ({"seed": 2}, "seed: 1 there, 2 asked"),
     ({"samples": 4}, "samples: 3 there, 4 asked"),
     ({"heading_spread_deg": 5.0}, "heading spread (deg): 0.0 there, 5.0 asked"),
+    ({"demo_init": "commands"}, "first controller from the demonstration (--init): 'teleop' there, 'commands' asked"),
     ({"config": replace(LearnerConfig(), min_valid_samples=3)},
      "learner configuration: min_valid_samples 2 there, 3 asked"),
 ])
@@ -51,7 +52,8 @@ def test_a_resume_of_another_run_is_refused_by_name_and_touches_nothing(finished
     out, task = finished_run
     before = snapshot(out)
     settings = RunSettings(2, change.get("samples", 3), change.get("seed", 1), out, resume=True,
-                           heading_spread_deg=change.get("heading_spread_deg", 0.0))
+                           heading_spread_deg=change.get("heading_spread_deg", 0.0),
+                           demo_init=change.get("demo_init", "teleop"))
     other = change.get("task", task)
     with pytest.raises(RunMismatch, match="--resume") as refused:
         LearningRun(other, InProcessSampleSource(other.sim, other.layout), settings,

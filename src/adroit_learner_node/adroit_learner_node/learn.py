@@ -33,7 +33,7 @@ from adroit_learner_node.outputs import MetricsLog
 from adroit_learner_node.progress import Progress
 from adroit_learner_node.run import RunSettings, check_run_dir, learner_config, run_identity
 from adroit_learner_node.sample_source import EpisodeRequest
-from adroit_learner_node.tasks import TASKS, TaskSpec, make_task
+from adroit_learner_node.tasks import TASKS, TaskSpec, make_task, pickup
 from adroit_msgs_py import names, qos
 
 PLACEMENT_STATUS = f"{names.LEARNER_NODE}: placement"
@@ -61,6 +61,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-video", action="store_true", help="skip the MP4 of the final policy")
     parser.add_argument("--demo", type=Path, default=None,
                         help="pickup: start from this demonstration (.mcap); without it, from scratch")
+    parser.add_argument("--init", choices=pickup.DEMO_INITS, default="teleop",
+                        help="with --demo: the first controller, the teleop law that made the demonstration "
+                             "(default) or its commands with small noise (the paper's initialization)")
     parser.add_argument("--heading-spread", type=float, default=0.0, metavar="DEG",
                         help="each episode's tube heading uniform within +- this of the task's, deg "
                              "(default 0: every episode at the task's heading)")
@@ -74,7 +77,7 @@ def learner_params(args: argparse.Namespace, task: TaskSpec, out: Path, namespac
         names.PARAM_OUTPUT_DIR: str(out.resolve()), names.PARAM_WORKERS: namespaces, "seed": args.seed,
         "resume": bool(args.resume), "config": str(args.config.resolve()) if args.config else "",
         "demo": str(args.demo.resolve()) if args.demo else "",
-        "heading_spread_deg": float(args.heading_spread),
+        "heading_spread_deg": float(args.heading_spread), "demo_init": args.init,
     }
 
 
@@ -179,6 +182,8 @@ def resolve_task(args: argparse.Namespace) -> TaskSpec:
         args.variant = args.variant or ("demo" if args.demo else "scratch")
     elif args.demo:
         raise ValueError("--demo: only the pickup task learns from a demonstration")
+    if args.init != "teleop" and not args.demo:
+        raise ValueError("--init: only a run from a demonstration (--demo FILE) has a first controller to choose")
     if args.iterations is None:
         args.iterations = 10 if args.task == "pickup" else 15
     if args.workers < 1:
@@ -192,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / f"{task.name}-{task.variant}"
     try:  # the learner node's own check of these values, before any node starts
         settings = RunSettings(args.iterations, args.samples, args.seed, out, resume=bool(args.resume),
-                               heading_spread_deg=args.heading_spread)
+                               heading_spread_deg=args.heading_spread, demo_init=args.init)
     except ValueError as exc:
         field, _, rest = str(exc).partition(":")
         raise ValueError(f"--{field.removesuffix('_deg').replace('_', '-')}:{rest}") from exc

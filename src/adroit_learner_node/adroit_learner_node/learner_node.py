@@ -54,6 +54,8 @@ PARAMETERS = (
     ("demo", "", _S, "pickup: demonstration recording (.mcap) to start from ('' = from scratch)"),
     ("heading_spread_deg", 0.0, _D, "each episode's tube heading uniform within +- this of the task's, deg "
                                     "(0 = every episode at the task's heading)"),
+    ("demo_init", "teleop", _S, "pickup with a demonstration: the first controller, teleop (the teleop law "
+                                "that made it) | commands (its commands with small noise, the paper's)"),
 )
 PLACEMENT_PERIOD_S = 1.0
 """How often the placement status is published while an episode waits for the object."""
@@ -94,14 +96,15 @@ class LearnerNode(Node):
                                  placement=self.placement if task.layout.has_object else None)
         self.get_logger().info(f"waiting for workers {list(self.p(names.PARAM_WORKERS))}")
         source.wait_ready()
-        initial = pickup.demo_learner(config, task, demo) if demo is not None and task.variant == "demo" else None
+        initial = (pickup.demo_learner(config, task, demo, settings.demo_init)
+                   if demo is not None and task.variant == "demo" else None)
         return LearningRun(task, source, settings, config, on_iteration=self.report, initial=initial)
 
     def run_settings(self) -> RunSettings:
         """The `RunSettings` of the parameters (ValueError names a bad one)."""
         return RunSettings(self.p(names.PARAM_ITERATIONS), self.p(names.PARAM_SAMPLES), self.p("seed"),
                            self.p(names.PARAM_OUTPUT_DIR), self.p("resume"),
-                           heading_spread_deg=float(self.p("heading_spread_deg")))
+                           heading_spread_deg=float(self.p("heading_spread_deg")), demo_init=self.p("demo_init"))
 
     def _demo(self):
         """The `demo` parameter's demonstration, or None."""

@@ -15,10 +15,10 @@ atomically, redraw the learning curve. A run directory holds:
 rows (``metrics.jsonl`` is rewritten from it), so a run killed at any moment
 loses at most the iteration in progress. A resume is refused (`RunMismatch`,
 naming each difference) unless the run asked for has the directory's identity:
-task, variant, layout, horizon, cost, closed valves, sim, seed, samples, noise
-and heading spread, and the learner configuration (by digest); `check_run_dir`
-makes that check, and the one for a used directory without resume, before
-anything in the directory is written.
+task, variant, layout, horizon, cost, closed valves, sim, seed, samples, noise,
+heading spread, the demonstration start (`demo_init`), and the learner
+configuration (by digest); `check_run_dir` makes that check, and the one for a
+used directory without resume, before anything in the directory is written.
 """
 
 from __future__ import annotations
@@ -66,6 +66,9 @@ class RunSettings:
             task's own (its ``initial_state.heading_rad``, 0 if unset), seeded by the episode;
             0 = every episode at the task's heading. A local policy that will be deployed over
             a range of headings learns from that range (docs/generalization.md).
+        demo_init: how a run that learns from a demonstration builds its first controller
+            (`pickup.DEMO_INITS`): "teleop", the teleop law that made the demonstration, or
+            "commands", its commands with small noise (the paper's initialization).
     """
 
     iterations: int
@@ -75,9 +78,12 @@ class RunSettings:
     resume: bool = False
     noise_sigma: float = 2.0
     heading_spread_deg: float = 0.0
+    demo_init: str = "teleop"
 
     def __post_init__(self) -> None:
         # Each message starts with the field's name: `adroit learn` turns it into its option's.
+        if self.demo_init not in pickup.DEMO_INITS:
+            raise ValueError(f"demo_init: expected one of {', '.join(pickup.DEMO_INITS)}, got {self.demo_init!r}")
         if not (math.isfinite(self.heading_spread_deg) and 0 <= self.heading_spread_deg <= 90):
             raise ValueError(f"heading_spread_deg: expected a value in [0, 90], got {self.heading_spread_deg}")
         for name in ("iterations", "samples"):
@@ -100,6 +106,7 @@ IDENTITY_LABELS = {
     "cost_digest": "task cost (e.g. another --target or demonstration)", "closed_valves": "closed valves",
     "sim_params": "sim settings", "seed": "seed", "samples": "samples", "noise_sigma": "noise smoothing",
     "heading_spread_deg": "heading spread (deg)", "config_digest": "learner configuration",
+    "demo_init": "first controller from the demonstration (--init)",
 }
 """The entries of a run's identity (`run_identity`), in order, with the words a refusal uses for them."""
 
@@ -142,6 +149,7 @@ def run_identity(task: TaskSpec, settings: RunSettings, config: LearnerConfig) -
         "sim_params": task.sim.ros_parameters(changed_only=True), "seed": int(settings.seed),
         "samples": int(settings.samples), "noise_sigma": float(settings.noise_sigma),
         "heading_spread_deg": float(settings.heading_spread_deg), "config_digest": digest(config),
+        "demo_init": settings.demo_init,
     }
     return json.loads(json.dumps(_canonical(identity)))
 

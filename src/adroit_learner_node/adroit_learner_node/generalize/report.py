@@ -28,6 +28,12 @@ ISSUE_TARGETS = {"nn_blind_touch": ">= 74 %, aiming >= 90 %", "nn_small": "clear
 """The issue's targets for the networks, by name."""
 
 
+START_NAMES = {"teleop": "teleop law", "commands": "noisy replay"}
+"""What the local policies' first controller is called in the report, by `StudySettings.local_init`."""
+START_TEXT = {"teleop": "teleop law of its demonstration (`pickup.teleop_controller`)",
+              "commands": "demonstration's commands with the learner's first noise (the paper's initialization)"}
+
+
 def _label(study: StudyPlan, i: int) -> str:
     return f"c{i:02d} ({study.angles[i]:+.0f}°)"
 
@@ -35,13 +41,14 @@ def _label(study: StudyPlan, i: int) -> str:
 def condition_figures(study: StudyPlan, sections: list[str]) -> dict:
     """Figures 12a, 12b, 12c (the learner's start), 13, 14 and their tables; returns per-condition rates."""
     n, out = study.s.conditions, study.out
-    groups = {"fig12a_demo": "demonstration", "fig12b_local": "local policy", "fig12c_start": "teleop law",
+    start = START_NAMES[study.s.local_init]
+    groups = {"fig12a_demo": "demonstration", "fig12b_local": "local policy", "fig12c_start": start,
               "fig14_local_range": "local policy"}
     res = {g: [study.results(g, f"c{i:02d}") for i in range(n)] for g in groups}
     span = (-study.s.span_deg / 2, study.s.span_deg / 2)
     for g, title, xlim in (("fig12a_demo", "Fig. 12a: demonstrations (open-loop replay) in their neighborhood", None),
                            ("fig12b_local", "Fig. 12b: local policies in their neighborhood", None),
-                           ("fig12c_start", "Beside fig. 12b: the teleop laws the local policies start from", None),
+                           ("fig12c_start", f"Beside fig. 12b: the {start}s the local policies start from", None),
                            ("fig14_local_range", "Fig. 14: local policies over the whole range", span)):
         panels = [(_label(study, i), res[g][i], [study.angles[i]]) for i in range(n)]
         fg.plot_map_grid(panels, out / "figures" / f"{g}.png", title, xlim)
@@ -49,15 +56,15 @@ def condition_figures(study: StudyPlan, sections: list[str]) -> dict:
     costs = {g: [fg.mean_cost(r) for r in res[g]] for g in groups}
     labels = [_label(study, i) for i in range(n)]
     fg.plot_comparison(labels, {"demonstration": (rates["fig12a_demo"], costs["fig12a_demo"]),
-                                "teleop law (learner's start)": (rates["fig12c_start"], costs["fig12c_start"]),
+                                f"{start} (learner's start)": (rates["fig12c_start"], costs["fig12c_start"]),
                                 "local policy": (rates["fig12b_local"], costs["fig12b_local"])},
                        out / "figures" / "fig13_demo_vs_local.png",
-                       "Fig. 13: demonstrations, teleop laws (the start) and local policies in their neighborhood")
+                       f"Fig. 13: demonstrations, {start}s (the start) and local policies in their neighborhood")
     rows = [[labels[i], fg.pct(rates["fig12a_demo"][i]), _c(costs["fig12a_demo"][i]),
              fg.pct(rates["fig12c_start"][i]), _c(costs["fig12c_start"][i]),
              fg.pct(rates["fig12b_local"][i]), fg.pct(fg.held_rate(res["fig12b_local"][i])),
              _c(costs["fig12b_local"][i]), fg.pct(rates["fig14_local_range"][i])] for i in range(n)]
-    table = fg.markdown_table(["condition", "demo, own neighborhood", "demo cost", "teleop law (start), own",
+    table = fg.markdown_table(["condition", "demo, own neighborhood", "demo cost", f"{start} (start), own",
                                "start cost", "local, own neighborhood", "local, lifted and held at any angle",
                                "local cost", "local, whole range"], rows)
     atomic_write_text(out / "tables" / "conditions.md", table)
@@ -70,7 +77,7 @@ def condition_figures(study: StudyPlan, sections: list[str]) -> dict:
         "Paper: most demonstrations succeed at their own angle but brittlely; learning widens every "
         "condition's success region up to its neighbors'; no local policy covers the range (no single "
         "numbers given). Ours, beside fig. 12b: the controller each local policy's learning starts from, "
-        "the teleop law of its demonstration (`pickup.teleop_controller`) with the same headings and seeds, "
+        f"the {START_TEXT[study.s.local_init]} (`local_init: {study.s.local_init}`) with the same headings and seeds, "
         "so the table separates what the start's feedback gives from what learning adds.\n\n"
         "![](figures/fig12a_demo.png)\n\n![](figures/fig12c_start.png)\n\n![](figures/fig12b_local.png)\n\n"
         "![](figures/fig13_demo_vs_local.png)\n\n"

@@ -23,6 +23,7 @@ from adroit_msgs_py.policy_payloads import SELECTOR_FULL_STATE, SELECTOR_PROPRIO
 from adroit_learner_node.algorithm.config import OVER_BUDGET, TrajOptConfig
 from adroit_learner_node.demo import operator
 from adroit_learner_node.generalize.trials import default_workers
+from adroit_learner_node.tasks.pickup import DEMO_INITS
 
 DEFAULT_CONFIG = Path(__file__).parent / "data" / "study.yaml"
 """The default study file: the paper's section 8 with this project's defaults."""
@@ -81,6 +82,8 @@ class StudySettings:
         iterations, samples: of each local policy's learning run (paper: 10 iterations, N = 5).
         kl_step: the local policies' KL budget per time step (epsilon = kl_step * T).
         over_budget: the local policies' `TrajOptConfig.over_budget` ("keep" or "nearest").
+        local_init: the local policies' first controller (`pickup.DEMO_INITS`): "teleop", the
+            teleop law of the demonstration, or "commands", its commands (the paper's).
         trials: per evaluation cell (neighborhood, whole range, random orientations).
         cv_trials: per cross-validation cell at a named condition (None: trials // 5, >= 2).
         nn_samples: episodes of each local policy in the networks' training data (paper: 50).
@@ -115,6 +118,7 @@ class StudySettings:
     samples: int = 5
     kl_step: float = 0.1
     over_budget: str = TrajOptConfig.over_budget
+    local_init: str = "teleop"
     trials: int = 100
     cv_trials: int | None = None
     nn_samples: int = 50
@@ -159,6 +163,8 @@ class StudySettings:
         _require(0 <= self.nn_augment <= 100, "nn_augment", f"expected 0..100, got {self.nn_augment}")
         _require(self.over_budget in OVER_BUDGET, "over_budget",
                  f"expected one of {list(OVER_BUDGET)}, got {self.over_budget!r}")
+        _require(self.local_init in DEMO_INITS, "local_init",
+                 f"expected one of {list(DEMO_INITS)}, got {self.local_init!r}")
         _require(math.isfinite(self.kl_step) and self.kl_step > 0, "kl_step",
                  f"expected a finite value > 0, got {self.kl_step}")
         _require(1 <= self.nn_seeds <= 10, "nn_seeds", f"expected 1..10, got {self.nn_seeds}")

@@ -80,7 +80,8 @@ class DemoJob:
 @dataclass(frozen=True)
 class LearnJob:
     """A condition's local policy: learned from `demo` in the run directory `run`, written to
-    `local`; `start` is the controller its learning starts from."""
+    `local`; `start` is the controller its learning starts from, built as `init` says
+    (`pickup.DEMO_INITS`)."""
 
     demo: Path
     run: Path
@@ -94,6 +95,7 @@ class LearnJob:
     over_budget: str = TrajOptConfig.over_budget
     heading_spread_deg: float = 0.0
     init_noise: float = 0.0
+    init: str = "teleop"
 
 
 @dataclass(frozen=True)
@@ -124,7 +126,7 @@ def local_learning(job: LearnJob):
     if job.init_noise > 0:
         config = replace(config, init_policy=replace(config.init_policy, initial_state_noise=job.init_noise,
                                                      robustify_from_iteration=0))
-    return task, config, pickup.demo_learner(config, task, demo)
+    return task, config, pickup.demo_learner(config, task, demo, job.init)
 
 
 def learn_job(job: LearnJob) -> Path:
@@ -132,7 +134,7 @@ def learn_job(job: LearnJob) -> Path:
     task, config, learner = local_learning(job)
     source = InProcessSampleSource(task.sim, task.layout)
     settings = RunSettings(job.iterations, job.samples, job.seed, job.run, resume=True,
-                           heading_spread_deg=job.heading_spread_deg)
+                           heading_spread_deg=job.heading_spread_deg, demo_init=job.init)
     try:
         LearningRun(task, source, settings, config, initial=learner).run()
     finally:
@@ -142,7 +144,7 @@ def learn_job(job: LearnJob) -> Path:
 
 
 def start_job(job: LearnJob) -> Path:
-    """The controller a local policy's learning starts from (the teleop law), as its start file."""
+    """The controller a local policy's learning starts from (`LearnJob.init`), as its start file."""
     atomic_policy(job.start, local_learning(job)[2].policy())
     return job.start
 
@@ -199,7 +201,8 @@ def learning_jobs(plan: StudyPlan) -> list[LearnJob]:
                      start=plan.path(i, "start.npz"), iterations=s.iterations, samples=s.samples, horizon=s.horizon,
                      kl_step=s.kl_step, over_budget=s.over_budget, seed=seeds.local_policy_run(s.seed, i),
                      heading_spread_deg=plan.half_cell if s.learn_cell else 0.0,
-                     init_noise=s.init_noise if s.learn_cell else 0.0) for i in range(s.conditions)]
+                     init_noise=s.init_noise if s.learn_cell else 0.0, init=s.local_init)
+            for i in range(s.conditions)]
 
 
 def demos(plan: StudyPlan, pool: tr.TrialPool, progress: Progress) -> None:

@@ -14,6 +14,9 @@ kl_step: 0.1
 over_budget: keep
 # Learn from episodes spread over the condition's whole cell (false: at its heading alone).
 learn_cell: true
+# The first controller: "teleop" (the teleop law that made the demonstration, a feedback
+# controller) or "commands" (the demonstration's commands with small noise, as the paper).
+local_init: teleop
 
 # Trials per evaluation, and per cross-validation cell (null: trials // 5, at least 2).
 trials: 100

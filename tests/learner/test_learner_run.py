@@ -34,7 +34,11 @@ def test_a_run_writes_its_outputs_and_resumes_where_it_stopped(tmp_path, short_t
         assert np.isfinite(rows[-1][key]), key
     for name in ("metrics.jsonl", "checkpoint.npz", "learning_curve.png", "policy.npz", "run.json"):
         assert (tmp_path / name).is_file(), name
-    assert load_policy(tmp_path / "policy.npz").version == 2
+    # policy.npz is the returned iterate: a controller that collected samples (versions 0 and 1),
+    # never the final update (version 2), which only the checkpoint keeps.
+    returned = rows[-1]["returned_iteration"]
+    assert returned in (0, 1) and rows[-1]["returned_why"]
+    assert load_policy(tmp_path / "policy.npz").version == returned
 
     with pytest.raises(FileExistsError, match="--resume"):
         LearningRun(short_task, source, settings, LearnerConfig())
@@ -48,7 +52,39 @@ def test_a_run_writes_its_outputs_and_resumes_where_it_stopped(tmp_path, short_t
     rows = resumed.run()
     assert [r["iteration"] for r in rows] == [0, 1, 2]
     assert rows[2]["cost_mean"] != 0.0
+    # The resumed run returns the iterate the rows name, from the checkpoint if it is an old one.
+    assert load_policy(tmp_path / "policy.npz").version == rows[2]["returned_iteration"]
     source.close()
+
+
+def row(cost_mean, cost_std=0.0, n=5, noise=0.0):
+    return {"cost_mean": cost_mean, "cost_std": cost_std, "n_samples": n, "initial_state_noise": noise}
+
+
+@pytest.mark.parametrize("costs, stds, noises, expected", [
+    ([10.0], [1.0], None, 0),
+    ([10, 8, 9, 12], [0.0] * 4, None, 1),                  # the lowest mean
+    ([10, 8, 8, 12], [0.0] * 4, None, 2),                  # a tie goes to the later
+    ([10, 8, 8.5, 12, 11], [5.0] * 5, None, 2),            # the latest within one s.e. (5/sqrt 5) of the best
+    ([10, 8, 8.5, 12, 11], [1.0] * 5, None, 1),            # the same costs, less noise: the best itself
+    ([100, 1, 2, 50, 40, 45], [0.0] * 6, [0, 0, 0, 0.1, 0.1, 0.1], 4),  # only iterates sampled as the last
+])
+def test_the_returned_iterate_is_the_latest_the_samples_cannot_tell_from_the_best(costs, stds, noises, expected):
+    from adroit_learner_node.run import returned_iterate
+
+    rows = [row(c, s, noise=(noises[i] if noises else 0.0)) for i, (c, s) in enumerate(zip(costs, stds))]
+    returned, why = returned_iterate(rows)
+    assert returned == expected, why
+    # Never worse than the best comparable iterate by more than its standard error.
+    same = [r for r in rows if r["initial_state_noise"] == rows[-1]["initial_state_noise"]]
+    best = min(same, key=lambda r: r["cost_mean"])
+    assert rows[returned]["cost_mean"] <= best["cost_mean"] + best["cost_std"] / np.sqrt(5)
+    # Followed iteration by iteration, the choice only stays or moves to the newest iterate, so a
+    # run needs to keep one policy besides its learner's.
+    for n in range(2, len(rows) + 1):
+        assert returned_iterate(rows[:n])[0] in (returned_iterate(rows[:n - 1])[0], n - 1)
+    with pytest.raises(ValueError, match="no iterations"):
+        returned_iterate([])
 
 
 def test_a_heading_spread_starts_each_episode_at_its_own_heading_around_the_tasks(tmp_path):

@@ -58,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--attach", action="store_true", help="use an already running graph")
     parser.add_argument("--namespaces", nargs="*", default=None,
                         help="with --attach: the worker namespaces (default /adroit)")
-    parser.add_argument("--no-video", action="store_true", help="skip the MP4 of the final policy")
+    parser.add_argument("--no-video", action="store_true", help="skip the MP4 of the returned policy")
     parser.add_argument("--demo", type=Path, default=None,
                         help="pickup: start from this demonstration (.mcap); without it, from scratch")
     parser.add_argument("--init", choices=pickup.DEMO_INITS, default="teleop",
@@ -254,11 +254,11 @@ def summarize(out: Path, task: TaskSpec) -> None:
 
 
 def render_final(out: Path, task: TaskSpec) -> Path:
-    """An MP4 of the final policy's mean behavior (no exploration noise)."""
+    """An MP4 of the returned policy's mean behavior (no exploration noise)."""
     source = InProcessSampleSource(task.sim, task.layout)
     sample = source.run(load_policy(out / "policy.npz"), EpisodeRequest(noise_seed=0, noise_scale=0.0))
     source.close()
     path = render_states(sample.states, task.layout, task.sim.scene, out / "final_policy.mp4",
                          gravity=task.sim.gravity)
-    print(f"video of the final policy: {path}")
+    print(f"video of the returned policy: {path}")
     return path

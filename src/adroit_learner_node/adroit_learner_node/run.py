@@ -8,7 +8,8 @@ atomically, redraw the learning curve. A run directory holds:
     metrics.jsonl      one JSON object per iteration
     checkpoint.npz     the learner's state after the last finished iteration
     learning_curve.png
-    policy.npz         the latest policy (loadable by the controller and `adroit evaluate`)
+    policy.npz         the returned policy: the best sampled iterate so far (`returned_iterate`;
+                       loadable by the controller and `adroit evaluate`)
     run.json           what was run: the run's identity (`run_identity`) and its iterations
 
 `resume=True` continues from ``checkpoint.npz``, which also holds the metrics
@@ -44,6 +45,8 @@ from adroit_learner_node.sample_source import EpisodeRequest, SampleSource
 from adroit_learner_node.tasks import TaskSpec, pickup, task_config
 from adroit_policy_node.policy_files import save_policy
 
+RETURNED_PREFIX = "returned_policy."
+"""Checkpoint entries holding the returned iterate's policy, one per `LinearGaussianPolicy` field."""
 ROWS_KEY = "run_metrics_rows"
 """Checkpoint entry holding the metrics rows (JSON strings) of the finished iterations."""
 IDENTITY_KEY = "run_identity"
@@ -91,6 +94,35 @@ class RunSettings:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         if not 0 <= self.seed < 200_000:
             raise ValueError(f"seed: expected 0 <= seed < 200000, got {self.seed}")
+
+
+def returned_iterate(rows: list[dict]) -> tuple[int, str]:
+    """Which sampled iterate a run returns after `rows`, and why.
+
+    Iterate i is the controller that collected iteration i's samples; its row holds their
+    ``cost_mean``, ``cost_std`` and ``n_samples``, and the ``initial_state_noise`` they started
+    with. Only the iterates sampled like the last one compare (delayed robustification raises
+    the noise, and with it the costs). Among them the lowest mean cost is the best; the returned
+    iterate is the latest whose mean is within one standard error of the best's: a later
+    iterate that the samples cannot tell from the best is preferred, and no iterate worse than
+    the best by more than that noise is ever returned. The final update, never sampled, is not
+    a candidate (the checkpoint keeps it for a resume).
+    """
+    if not rows:
+        raise ValueError("returned_iterate: no iterations yet")
+    noise = rows[-1].get("initial_state_noise", 0.0)
+    candidates = [i for i, r in enumerate(rows) if r.get("initial_state_noise", 0.0) == noise]
+    best = min(candidates, key=lambda i: (rows[i]["cost_mean"], -i))
+    b = rows[best]
+    noise_of_best = b["cost_std"] / math.sqrt(max(b["n_samples"], 1))
+    returned = max(i for i in candidates if rows[i]["cost_mean"] <= b["cost_mean"] + noise_of_best)
+    among = f"iterations {candidates[0]}-{candidates[-1]}" if len(candidates) > 1 else f"iteration {candidates[0]}"
+    if returned == best:
+        why = f"lowest mean sample cost of {among} ({b['cost_mean']:.6g})"
+    else:
+        why = (f"latest within one standard error ({noise_of_best:.3g}) of the lowest mean sample cost of "
+               f"{among} ({b['cost_mean']:.6g} at iteration {best}): {rows[returned]['cost_mean']:.6g}")
+    return returned, why
 
 
 class RunError(RuntimeError):
@@ -267,10 +299,12 @@ class LearningRun:
             state = load_npz(self.checkpoint_path)
             learner = TrajectoryLearner.from_state_dict(state, self.config, self.task.cost)
             self.rows = [json.loads(str(r)) for r in state.get(ROWS_KEY, [])]
+            self.returned = _policy_from_entries(state)
             self.metrics.rewrite(self.rows)
             self._write_run_info()  # the same identity; the iterations asked now
             return learner
         self.rows = []
+        self.returned = None
         self.metrics.rewrite(self.rows)
         self._write_run_info()
         dx, du = self.task.layout.dim, len(CYLINDER_NAMES)
@@ -312,7 +346,8 @@ class LearningRun:
         """One iteration: sample, update, record."""
         start = time.monotonic()
         it = self.learner.iteration
-        results = self.source.collect(self.policy(), self.requests(it))
+        sampled, requests = self.policy(), self.requests(it)
+        results = self.source.collect(sampled, requests)
         samples = [r for r in results if not isinstance(r, Exception)]
         failures = [str(r) for r in results if isinstance(r, Exception)]
         if not samples:
@@ -323,12 +358,17 @@ class LearningRun:
                            f"(excluded {list(report.excluded)}, failed {failures})")
         states = np.stack([s.states for s in samples])
         row = {**report.to_dict(), "failed_episodes": failures, **self.task.figures(states),
-               "wall_s": time.monotonic() - start}
+               "initial_state_noise": requests[0].init_noise_fraction, "wall_s": time.monotonic() - start}
         row.update({f"time_{k}": v for k, v in row.pop("timings").items()})
+        row["returned_iteration"], row["returned_why"] = returned_iterate([*self.rows, row])
+        if self.returned is None and row["returned_iteration"] != it:  # a checkpoint that kept no returned policy
+            row["returned_iteration"], row["returned_why"] = it, "the first iterate this run kept"
+        if row["returned_iteration"] == it:
+            self.returned = sampled
         self.rows.append(row)
         # The checkpoint carries the metrics too: whatever moment a kill comes, the
         # checkpoint and metrics.jsonl describe the same finished iterations after resume.
-        atomic_save_npz(self.checkpoint_path, {**self.learner.state_dict(),
+        atomic_save_npz(self.checkpoint_path, {**self.learner.state_dict(), **_policy_entries(self.returned),
                                                ROWS_KEY: np.array([json.dumps(r) for r in self.rows]),
                                                IDENTITY_KEY: np.array(json.dumps(self.identity))})
         self.metrics.append(row)
@@ -338,4 +378,22 @@ class LearningRun:
         return row
 
     def save_policy(self) -> Path:
-        return save_policy(self.out / "policy.npz", self.policy())
+        """policy.npz: the returned iterate (`returned_iterate`); before any iteration, the first controller."""
+        return save_policy(self.out / "policy.npz", self.returned if self.returned is not None else self.policy())
+
+
+def _policy_entries(policy: LinearGaussianPolicy | None) -> dict[str, np.ndarray]:
+    """`policy` as checkpoint entries (`RETURNED_PREFIX`); none for None."""
+    if policy is None:
+        return {}
+    return {RETURNED_PREFIX + f.name: np.asarray(getattr(policy, f.name)) for f in dataclasses.fields(policy)
+            if getattr(policy, f.name) is not None}
+
+
+def _policy_from_entries(state: dict) -> LinearGaussianPolicy | None:
+    """The policy `_policy_entries` stored in a checkpoint, or None (a checkpoint without one)."""
+    entries = {k[len(RETURNED_PREFIX):]: v for k, v in state.items() if k.startswith(RETURNED_PREFIX)}
+    if not entries:
+        return None
+    scalars = {"dt": float, "version": int}
+    return LinearGaussianPolicy(**{k: scalars[k](v) if k in scalars else np.asarray(v) for k, v in entries.items()})

@@ -1,6 +1,7 @@
-"""Pickup figures (issue 6 targets), in-process: prints them and writes figures to OUT.
+"""Pickup figures, in process: prints them and writes the runs and success maps to OUT.
 
-    python bench/bench_pickup.py [--out runs/bench_pickup] [--iterations 10] [--trials 100]
+    python bench/bench_pickup.py [--out OUT] [--iterations 10] [--trials 100] [--learn-seeds 0 1 2]
+                                 [--init teleop|commands]
 
 1. the scripted operator's demonstration at 0 deg, and its success over headings;
 2. the replayed demonstration over +-15 deg (random headings, small initial noise);
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import tempfile
 import time
 from pathlib import Path
 
@@ -52,7 +54,8 @@ def success_over(policy_path: Path, out: Path, trials: int, title: str) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--out", type=Path, default=Path("runs/bench_pickup"))
+    parser.add_argument("--out", type=Path, default=None,
+                        help="a new directory for the runs and success maps (default: a fresh temporary one)")
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--learn-seeds", type=int, nargs="+", default=[0],
@@ -60,6 +63,7 @@ def main() -> None:
     parser.add_argument("--init", choices=pickup.DEMO_INITS, default="teleop",
                         help="the runs' first controller: the demonstration's teleop law or its commands")
     args = parser.parse_args()
+    args.out = args.out or Path(tempfile.mkdtemp(prefix="bench_pickup_"))
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
     headings = {deg: pickup.evaluate(demonstrate(math.radians(deg)).x, HAND_OBJECT).success

@@ -236,8 +236,8 @@ def run(args) -> int:
                                              for name in names))
     if args.figure:
         marks = condition_angles(conditions, span)
+        studies = f"{len(args.studies)} studies pooled" if len(args.studies) > 1 else "one study"
         plot_map_grid([(name, rows[name], marks) for name in names], args.figure,
-                      f"{len(args.studies)} studies pooled: success (green) and failure (red) by initial heading",
-                      xlim=(-span / 2, span / 2))
+                      f"{studies}: success (green) and failure (red) by initial heading", xlim=(-span / 2, span / 2))
         print(f"wrote {args.figure}")
     return 0

@@ -1,13 +1,16 @@
-"""Dynamics regression and the GMM / Gaussian priors against known linear systems."""
+"""Dynamics regression, the GMM / Gaussian priors and the prior's weight against known systems."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from adroit_learner_node.algorithm.config import PriorConfig
+from adroit_learner_node.algorithm import lqg
+from adroit_learner_node.algorithm.config import DynamicsConfig, PriorConfig
 from adroit_learner_node.algorithm.dynamics import fit_dynamics
-from adroit_learner_node.algorithm.gmm_prior import GaussianPrior, GMMPrior, mixture_moments, transition_tuples
+from adroit_learner_node.algorithm.fit_selection import prior_weights, select_fit
+from adroit_learner_node.algorithm.gmm_prior import (GaussianPrior, GMMPrior, make_prior, mixture_moments,
+                                                     transition_tuples)
 
 
 def stable_system(rng: np.random.Generator, dx: int, du: int, T: int, time_varying: bool):
@@ -110,3 +113,93 @@ def test_pool_keeps_only_the_most_recent_trajectories():
     for X, U in batches:
         prior.update(X, U)
     np.testing.assert_array_equal(prior.pool.states, np.concatenate([batches[1][0][1:], batches[2][0]]))
+
+
+# -- the prior's weight, chosen from the samples (fit_selection) ---------------------------------
+
+SW_DX, SW_DU, SW_T = 6, 3, 40
+
+
+def _switching_plant(seed: int = 0):
+    """A piecewise-linear plant: past x[0] = 0.2 a contact holds the first state back."""
+    rng = np.random.default_rng(seed)
+    free = np.eye(SW_DX) * 0.98 + 0.05 * np.diag(np.ones(SW_DX - 1), 1)
+    contact = free.copy()
+    contact[:, 0] *= 0.5
+    contact[0, 0] = 0.9
+    B = 0.1 * rng.standard_normal((SW_DX, SW_DU))
+
+    def step(x, u, switching=True):
+        touching = (x[:, :1] > 0.2) & switching
+        return np.where(touching, x @ contact.T, x @ free.T) + u @ B.T
+    return step
+
+
+def _sampling_controller(variance: float, seed: int = 0) -> lqg.LinearGaussianController:
+    rng = np.random.default_rng(seed)
+    K = np.broadcast_to(-0.05 * rng.standard_normal((SW_DU, SW_DX)), (SW_T, SW_DU, SW_DX)).copy()
+    k = np.broadcast_to(np.array([1.0, 0.3, -0.2]), (SW_T, SW_DU)).copy()
+    cov = np.broadcast_to(variance * np.eye(SW_DU), (SW_T, SW_DU, SW_DU)).copy()
+    return lqg.LinearGaussianController.from_covariance(K, k, cov)
+
+
+def _rollouts(step, ctrl, n: int, rng, switching=True, x0_std=0.01):
+    X, U = np.zeros((n, SW_T + 1, SW_DX)), np.zeros((n, SW_T, SW_DU))
+    X[:, 0] = x0_std * rng.standard_normal((n, SW_DX))
+    for t in range(SW_T):
+        U[:, t] = X[:, t] @ ctrl.K[t].T + ctrl.k[t] + rng.standard_normal((n, SW_DU)) @ ctrl.chol[t].T
+        X[:, t + 1] = step(X[:, t], U[:, t], switching) + 0.002 * rng.standard_normal((n, SW_DX))
+    return X, U
+
+
+def _spread_ratios(dyn, ctrl, X) -> np.ndarray:
+    """Per step, sqrt(predicted / sampled) total state variance under `ctrl`."""
+    marg = lqg.forward(dyn, ctrl.K, ctrl.k, ctrl.cov)
+    predicted = np.trace(marg.sigma[:, :SW_DX, :SW_DX], axis1=1, axis2=2)
+    return np.sqrt(predicted / X[:, :SW_T].var(axis=0).sum(axis=1))
+
+
+def _pooled_fit(switching: bool, kind: str, samples: int = 10):
+    step, ctrl, rng = _switching_plant(), _sampling_controller(1e-3), np.random.default_rng(1)
+    prior = make_prior(PriorConfig(kind=kind, min_points_per_cluster=40, max_clusters=20))
+    for _ in range(4):  # earlier iterations fill the pool
+        prior.update(*_rollouts(step, ctrl, 5, rng, switching))
+    X, U = _rollouts(step, ctrl, samples, rng, switching)
+    prior.update(X, U)
+    niw = prior.evaluate(np.swapaxes(transition_tuples(X, U), 0, 1))
+    return select_fit(X, U, niw, ctrl, DynamicsConfig()), ctrl, X
+
+
+@pytest.mark.parametrize("kind", ["gmm", "gaussian"])
+@pytest.mark.parametrize("switching", [False, True], ids=["linear", "switching"])
+def test_the_fit_predicts_the_samples_spread_within_a_factor_of_2(kind, switching):
+    fit, ctrl, X = _pooled_fit(switching, kind)
+    if switching:
+        touching = X[:, :, 0] > 0.2
+        assert np.all(touching.any(axis=1)) and not touching[:, 0].any()  # every sample makes contact
+    ratios = _spread_ratios(fit.dyn, ctrl, X)
+    assert np.all((ratios > 0.5) & (ratios < 2.0)), ratios
+    assert fit.model_spread == pytest.approx(ratios.max())
+
+
+def test_a_prior_wrong_in_closed_loop_is_weighted_down_until_the_fit_reproduces_the_samples():
+    step, ctrl, rng = _switching_plant(), _sampling_controller(1e-3), np.random.default_rng(3)
+    prior = make_prior(PriorConfig(kind="gaussian"))
+
+    def diverging(x, u, switching):  # the pool's data come from a plant that diverges, and widely
+        return 1.1 * step(x, u, switching)
+    prior.update(*_rollouts(diverging, _sampling_controller(1e-2), 20, rng, x0_std=0.3))
+    X, U = _rollouts(step, ctrl, 12, rng)  # enough samples to measure every slope
+    niw = prior.evaluate(np.swapaxes(transition_tuples(X, U), 0, 1))
+    config = DynamicsConfig(min_prior_weight=1e-8)
+    fit = select_fit(X, U, niw, ctrl, config)
+    assert fit.full_prior_spread > 10                        # at full weight the prior's slopes win
+    assert fit.prior_weight < 1 and fit.model_spread <= 2.0  # a lower weight gives the data theirs
+    assert np.all(_spread_ratios(fit.dyn, ctrl, X) > 0.5)
+    off = select_fit(X, U, niw, ctrl, DynamicsConfig(max_model_spread=0))
+    assert off.prior_weight == 1 and off.model_spread == fit.full_prior_spread
+
+
+def test_prior_weights_step_by_half_decades_down_to_the_floor():
+    assert prior_weights(1e-2) == pytest.approx([1, 10**-0.5, 0.1, 10**-1.5, 0.01])
+    assert prior_weights(1.0) == [1.0]

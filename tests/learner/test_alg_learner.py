@@ -11,6 +11,7 @@ from adroit_learner_node.algorithm.costs import ActionCost, CostFunction, StateT
 from adroit_learner_node.algorithm.dynamics import LinearDynamics
 from adroit_learner_node.algorithm.init_policy import demo_controller, initial_state_noise
 from adroit_learner_node.algorithm.iteration import TrajectoryLearner
+from adroit_learner_node.algorithm.step_size import worse_than_best
 
 DX, DU, T, N = 4, 2, 20, 5
 A = np.array([[1, 0.1, 0, 0], [0, 0.95, 0.1, 0], [0, 0, 1, 0.1], [0, 0, 0, 0.9]])
@@ -157,3 +158,25 @@ def test_model_spread_is_one_for_the_true_model_and_large_for_a_fit_unstable_in_
     _, reports = learn(config_from_dict({"prior": {"kind": "gaussian"}}), 3)
     assert all(0.3 < r.model_spread < 3.0 for r in reports), [r.model_spread for r in reports]
     assert "model_spread" in reports[0].to_dict()
+
+
+@pytest.mark.parametrize("reject_above_se", [1.0, 0.0])
+def test_an_iterate_worse_than_the_best_beyond_its_noise_is_not_updated_from(reject_above_se):
+    config = config_from_dict({"prior": {"kind": "gaussian"}, "step_size": {"reject_above_se": reject_above_se}})
+    learner, rng = TrajectoryLearner(config, COST, T, DX, DU), np.random.default_rng(6)
+    first = learner.controller
+    _, r0 = learner.update(list(zip(*rollout(rng, learner.controller))))
+    X, U = rollout(rng, learner.controller)
+    X[:, 1:, 0] += 3.0  # these samples end far from the target: a loss well beyond their noise
+    _, r1 = learner.update(list(zip(X, U)))
+    assert r1.cost_mean > r0.cost_mean + 5 * r1.cost_std
+    assert r0.update_from == 0
+    assert r1.update_from == (0 if reject_above_se else 1)
+    assert learner._best.iteration == 0 and learner._best.controller is first
+
+
+def test_worse_than_best_is_beyond_the_standard_error_of_the_difference():
+    assert not worse_than_best(11.0, 1.0, 10.0, 0.5, 1.0)     # 1.0 < hypot(1, 0.5)
+    assert worse_than_best(12.0, 1.0, 10.0, 0.5, 1.0)         # 2.0 > 1.118
+    assert not worse_than_best(12.0, 1.0, 10.0, 0.5, 2.0)
+    assert not worse_than_best(100.0, 1.0, 10.0, 0.5, 0.0)    # 0: every iterate is updated from

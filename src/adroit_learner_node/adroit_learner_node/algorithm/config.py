@@ -92,14 +92,24 @@ class DynamicsConfig:
         regularization: ridge added to the [x, u] block of the joint covariance.
         initial_state_var_floor: variance floor of the fitted initial-state
             distribution (the N samples may start identically).
+        max_model_spread: the fit must predict the sampling controller's state spread
+            within this factor of the samples' (`lqg.model_spread`); the prior's weight is
+            lowered until it does (fit_selection.py). 0 keeps the prior's full weight.
+        min_prior_weight: the lowest weight tried, as a fraction of the prior's strength.
     """
 
     regularization: float = 1e-6
     initial_state_var_floor: float = 1e-6
+    max_model_spread: float = 2.0
+    min_prior_weight: float = 1e-6
 
     def __post_init__(self) -> None:
         _positive("dynamics", "regularization", self.regularization)
         _positive("dynamics", "initial_state_var_floor", self.initial_state_var_floor)
+        _require(self.max_model_spread == 0 or self.max_model_spread >= 1, "dynamics", "max_model_spread",
+                 "expected 0 (off) or >= 1", self.max_model_spread)
+        _require(0 < self.min_prior_weight <= 1, "dynamics", "min_prior_weight", "expected in (0, 1]",
+                 self.min_prior_weight)
 
 
 OVER_BUDGET = ("nearest", "keep")
@@ -154,17 +164,22 @@ class StepSizeConfig:
     Attributes:
         adapt: adapt step_mult from predicted vs actual improvement; else fixed.
         initial_mult / min_mult / max_mult: the multiplier's start and bounds.
+        reject_above_se: an iterate whose samples' mean cost is above the best iterate's
+            by more than this many standard errors of the difference is not updated from:
+            the next update starts from the best iterate again (0: every iterate is).
     """
 
     adapt: bool = True
     initial_mult: float = 1.0
     min_mult: float = 0.1
     max_mult: float = 10.0
+    reject_above_se: float = 1.0
 
     def __post_init__(self) -> None:
         _require(isinstance(self.adapt, bool), "step_size", "adapt", "expected true or false", self.adapt)
         for name in ("initial_mult", "min_mult", "max_mult"):
             _positive("step_size", name, getattr(self, name))
+        _non_negative("step_size", "reject_above_se", self.reject_above_se)
         _require(self.min_mult <= self.initial_mult <= self.max_mult, "step_size", "initial_mult",
                  "expected within [min_mult, max_mult]", self.initial_mult)
 

@@ -4,10 +4,14 @@
 
 1. excludes samples with non-finite states or actions (reported by id, never used);
 2. adds the rest to the prior's pool and refits it (GMM / Gaussian / none);
-3. fits the time-varying linear-Gaussian dynamics with the prior;
+3. fits the time-varying linear-Gaussian dynamics with the prior, at the strongest
+   weight of the prior that reproduces the samples' spread (fit_selection.py);
 4. expands the cost around the samples (averaged);
-5. adapts step_mult from the last update's predicted vs actual improvement;
-6. solves the KL-constrained update with epsilon = kl_step * step_mult * T,
+5. judges the sampled controller against the best iterate so far: if its samples
+   cost more by more than their noise, the update starts from the best one again
+   (step_size.worse_than_best);
+6. adapts step_mult from the last update's predicted vs sampled improvement;
+7. solves the KL-constrained update from that base with epsilon = kl_step * step_mult * T,
    warm-starting eta from the previous iteration.
 
 The learner computes in absolute coordinates (u = K x + k) and publishes the
@@ -33,12 +37,12 @@ from adroit_msgs_py.payloads import LinearGaussianPolicy
 
 from adroit_learner_node.algorithm.config import LearnerConfig
 from adroit_learner_node.algorithm.costs import CostFunction, QuadraticCost
-from adroit_learner_node.algorithm.dynamics import (LinearDynamics, dynamics_arrays, dynamics_from_arrays,
-                                                    fit_dynamics)
+from adroit_learner_node.algorithm.dynamics import LinearDynamics, dynamics_arrays, dynamics_from_arrays
+from adroit_learner_node.algorithm.fit_selection import SelectedFit, select_fit
 from adroit_learner_node.algorithm.gmm_prior import make_prior, transition_tuples
 from adroit_learner_node.algorithm.init_policy import initial_controller, initial_state_noise
-from adroit_learner_node.algorithm.lqg import LinearGaussianController, Marginals, controller_marginals, model_spread
-from adroit_learner_node.algorithm.step_size import adapt_step_mult, improvements, kl_budget
+from adroit_learner_node.algorithm.lqg import LinearGaussianController, Marginals, controller_marginals
+from adroit_learner_node.algorithm.step_size import adapt_step_mult, improvements, kl_budget, worse_than_best
 from adroit_learner_node.algorithm.threads import single_threaded_blas
 from adroit_learner_node.algorithm.traj_opt import update_trajectory
 
@@ -71,6 +75,10 @@ class IterationReport:
         timings: wall times.
         model_spread: `lqg.model_spread` of the fit under the sampling controller (None
             when no update ran): about 1 when the fit reproduces the samples' spread.
+        full_prior_spread: the same for the fit with the prior at full weight.
+        prior_weight: the prior's weight in the fit (`fit_selection`; None: no prior).
+        update_from: the iteration whose controller the update started from: this one,
+            or the best earlier one when this one's samples were worse beyond their noise.
     """
 
     iteration: int
@@ -92,6 +100,9 @@ class IterationReport:
     kept_previous: bool
     timings: Timings
     model_spread: float | None = None
+    full_prior_spread: float | None = None
+    prior_weight: float | None = None
+    update_from: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-friendly dict (term costs flattened as ``cost_<name>``)."""
@@ -103,10 +114,21 @@ class IterationReport:
 
 @dataclass(frozen=True)
 class _Fit:
-    """What the step-size rule needs from an iteration: its cost model, dynamics and sampling controller."""
+    """What the step-size rule needs of the last update: its cost model, dynamics and base controller."""
 
     cost: QuadraticCost
     dyn: LinearDynamics
+    controller: LinearGaussianController
+
+
+@dataclass(frozen=True)
+class _Best:
+    """The iterate of lowest mean sample cost at the current initial-state noise."""
+
+    iteration: int
+    cost_mean: float
+    cost_se: float
+    noise: float
     controller: LinearGaussianController
 
 
@@ -168,6 +190,7 @@ class TrajectoryLearner:
         self.iteration, self.version = 0, 0
         self.x_nominal, self.u_nominal = np.zeros((horizon, dx)), np.zeros((horizon, du))
         self._prev: _Fit | None = None
+        self._best: _Best | None = None
 
     def policy(self) -> LinearGaussianPolicy:
         """The current controller as the message payload."""
@@ -185,29 +208,46 @@ class TrajectoryLearner:
         if len(states) < self.config.min_valid_samples:
             return self.policy(), self._skipped_report(states, actions, excluded, t_start)
         marks = [time.perf_counter()]
-        dyn = self._fit(states, actions, marks)
-        marg = controller_marginals(dyn, self.controller)  # of the sampling controller under the new fit
-        spread = model_spread(marg, states, self.config.dynamics.initial_state_var_floor)
+        fit = self._fit(states, actions, marks)
         cost = self.cost.expand(states, actions)
+        sampled, sampled_se = self._sampled_cost(states, actions)
         marks.append(time.perf_counter())
-        predicted, actual = self._adapt_step(cost, marg)
-        result = update_trajectory(cost, dyn, self.controller, self._epsilon(), self.eta, self.config.traj_opt)
+        base = self._judge(sampled, sampled_se)
+        predicted, actual = self._adapt_step(cost, controller_marginals(fit.dyn, self.controller))
+        result = update_trajectory(cost, fit.dyn, base.controller, self._epsilon(), self.eta, self.config.traj_opt)
         marks.append(time.perf_counter())
-        self._advance(_Fit(cost, dyn, self.controller), result.controller, result.eta, states, actions)
+        self._advance(_Fit(cost, fit.dyn, base.controller), result.controller, result.eta, states, actions)
         timings = Timings(*np.diff(marks), marks[-1] - t_start)
-        report = self._report(states, actions, excluded, result, predicted, actual, timings, spread)
+        report = self._report(states, actions, excluded, result, predicted, actual, timings, fit, base.iteration)
         return self.policy(), report
 
-    def _fit(self, states: np.ndarray, actions: np.ndarray, marks: list[float]) -> LinearDynamics:
+    def _fit(self, states: np.ndarray, actions: np.ndarray, marks: list[float]) -> SelectedFit:
         niw = None
         if self.prior is not None:
             self.prior.update(states, actions)
             niw = self.prior.evaluate(np.swapaxes(transition_tuples(states, actions), 0, 1))
         marks.append(time.perf_counter())
-        dc = self.config.dynamics
-        dyn = fit_dynamics(states, actions, niw, dc.regularization, dc.initial_state_var_floor)
+        fit = select_fit(states, actions, niw, self.controller, self.config.dynamics)
         marks.append(time.perf_counter())
-        return dyn
+        return fit
+
+    def _sampled_cost(self, states: np.ndarray, actions: np.ndarray) -> tuple[float, float]:
+        """Mean total cost of the samples and its standard error."""
+        total = sum(self.cost.term_totals(states, actions).values())
+        return float(np.mean(total)), float(np.std(total, ddof=1) / np.sqrt(len(total)))
+
+    def _judge(self, cost_mean: float, cost_se: float) -> _Best:
+        """The iterate the next update starts from: the sampled one, unless it is worse than the best."""
+        noise = self.initial_state_noise()
+        b = self._best
+        fresh = b is None or b.noise != noise  # costs at another initial-state noise do not compare
+        if not fresh and worse_than_best(cost_mean, cost_se, b.cost_mean, b.cost_se,
+                                         self.config.step_size.reject_above_se):
+            return b
+        current = _Best(self.iteration, cost_mean, cost_se, noise, self.controller)
+        if fresh or cost_mean < b.cost_mean:
+            self._best = current
+        return current
 
     def _epsilon(self) -> float:
         return kl_budget(self.config.traj_opt.kl_step, self.step_mult, self.horizon)
@@ -234,12 +274,13 @@ class TrajectoryLearner:
         total = sum(terms.values())
         return float(np.mean(total)), float(np.std(total)), {k: float(np.mean(v)) for k, v in terms.items()}
 
-    def _report(self, states, actions, excluded, result, predicted, actual, timings, spread) -> IterationReport:
+    def _report(self, states, actions, excluded, result, predicted, actual, timings, fit: SelectedFit,
+                update_from: int) -> IterationReport:
         mean, std, terms = self._cost_summary(states, actions)
         return IterationReport(self.iteration - 1, len(states), excluded, True, mean, std, terms, result.kl,
                                result.epsilon, result.eta, self.step_mult, predicted, actual, result.converged,
                                result.dual_iterations, result.eta_raises, result.kept_previous, timings,
-                               spread)
+                               fit.model_spread, fit.full_prior_spread, fit.prior_weight, update_from)
 
     def _skipped_report(self, states, actions, excluded, t_start: float) -> IterationReport:
         mean, std, terms = self._cost_summary(states, actions)
@@ -260,6 +301,11 @@ class TrajectoryLearner:
             state.update({"prev_K": p.controller.K, "prev_k": p.controller.k, "prev_cov": p.controller.cov})
             state.update(dynamics_arrays(p.dyn, "prev_dyn_"))
             state.update(p.cost.arrays("prev_cost_"))
+        if self._best is not None:
+            b = self._best
+            state.update({"best_iteration": np.array(b.iteration), "best_cost_mean": np.array(b.cost_mean),
+                          "best_cost_se": np.array(b.cost_se), "best_noise": np.array(b.noise),
+                          "best_K": b.controller.K, "best_k": b.controller.k, "best_cov": b.controller.cov})
         if self.prior is not None:
             state.update({f"prior_{k}": v for k, v in self.prior.state_arrays().items()})
         return state
@@ -278,6 +324,10 @@ class TrajectoryLearner:
             prev = LinearGaussianController.from_covariance(state["prev_K"], state["prev_k"], state["prev_cov"])
             learner._prev = _Fit(QuadraticCost.from_arrays(state, "prev_cost_"),
                                  dynamics_from_arrays(state, "prev_dyn_"), prev)
+        if "best_K" in state:
+            best = LinearGaussianController.from_covariance(state["best_K"], state["best_k"], state["best_cov"])
+            learner._best = _Best(int(state["best_iteration"]), float(state["best_cost_mean"]),
+                                  float(state["best_cost_se"]), float(state["best_noise"]), best)
         if learner.prior is not None:
             learner.prior.load_arrays({k[len("prior_"):]: np.asarray(v) for k, v in state.items()
                                        if k.startswith("prior_")})

@@ -1,22 +1,29 @@
-"""KL step size and its adaptation from predicted vs actual improvement (GPS AlgorithmTrajOpt).
+"""KL step size, its adaptation, and which iterate an update starts from (GPS AlgorithmTrajOpt).
 
 Budget: epsilon = kl_step * step_mult * T (kl_step is per time step).
 
-After the samples of controller p_k arrive and dynamics D_k are fitted, the
-previous update (p_{k-1} -> p_k, planned under D_{k-1}) is judged with the
-expected costs of the quadratic cost models under linear-Gaussian dynamics
+After the samples of controller p_k arrive and dynamics D_k are fitted, the previous
+update (base b -> p_k, planned under the fit D_b and cost model c_b of b's iteration) is
+judged with the expected costs of the quadratic cost models under linear-Gaussian dynamics
 (`lqg.expected_cost`, exact for quadratic costs, GPS's "Laplace" estimate):
 
-    predicted = J(p_{k-1}; D_{k-1}, c_{k-1}) - J(p_k; D_{k-1}, c_{k-1})
-    actual    = J(p_{k-1}; D_{k-1}, c_{k-1}) - J(p_k; D_k, c_k).
+    predicted = J(b; D_b, c_b) - J(p_k; D_b, c_b)
+    actual    = J(b; D_b, c_b) - J(p_k; D_k, c_k).
 
-Modeling the improvement as I(KL) = a KL + b KL^2 with a = predicted / KL and
-b = (actual - predicted) / KL^2 and maximising over KL gives the new budget
-KL* = KL predicted / (2 (predicted - actual)), so
+The actual improvement is only as good as D_k: `fit_selection` keeps the fits that
+reproduce their samples' spread, and the acceptance below judges by the samples alone.
+Modeling the improvement as
+I(KL) = a KL + b KL^2 with a = predicted / KL and b = (actual - predicted) / KL^2 and
+maximising over KL gives the new budget KL* = KL predicted / (2 (predicted - actual)), so
 
     step_mult *= clip(predicted / (2 max(1e-4, predicted - actual)), 0.1, 5),
 
 then clipped to [min_mult, max_mult].
+
+An update does not have to be kept: `worse_than_best` says when p_k's samples cost more
+than the best iterate's by more than the noise of both means (`reject_above_se` standard
+errors of their difference); then the next update starts from the best iterate again,
+with the step shrunk as above, and no loss compounds.
 """
 
 from __future__ import annotations
@@ -44,12 +51,21 @@ def improvements(prev_cost: QuadraticCost, prev_dyn: LinearDynamics, prev_ctrl: 
                  ) -> tuple[float, float]:
     """(predicted, actual) improvement of the last update, as in the module docstring.
 
-    `cur_marginals` are those of `cur_ctrl` under the current fit D_k (`controller_marginals`).
+    `prev_ctrl` is the update's base; `cur_marginals` are those of `cur_ctrl`, the
+    controller it made, under the current fit D_k (`controller_marginals`).
     """
     before = laplace_cost(prev_cost, prev_dyn, prev_ctrl)
     predicted = before - laplace_cost(prev_cost, prev_dyn, cur_ctrl)
     actual = before - float(np.sum(expected_cost(cur_cost, cur_marginals)))
     return predicted, actual
+
+
+def worse_than_best(cost_mean: float, cost_se: float, best_mean: float, best_se: float, reject_above_se: float
+                    ) -> bool:
+    """Whether an iterate's mean sample cost exceeds the best's by more than the noise (module docstring)."""
+    if reject_above_se <= 0:
+        return False
+    return cost_mean - best_mean > reject_above_se * float(np.hypot(cost_se, best_se))
 
 
 def adapt_step_mult(step_mult: float, predicted: float, actual: float, config: StepSizeConfig) -> float:

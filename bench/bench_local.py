@@ -1,0 +1,105 @@
+"""Local policies in the generalization study's ten cells: replay, start and learned, per cell.
+
+    python bench/bench_local.py [--init teleop commands] [--trials 40] [--seed 0] [--kl-step K]
+                                [--workers 2] [--out DIR]
+
+For each initialization and each condition of the default study (its headings, its learning
+settings, its cell trials' headings and seeds, the first --trials of them): the demonstration's
+open-loop replay, the controller the learning starts from (`--init`), and the local policy
+learned from it (10 iterations of 5 samples over the cell), each in the condition's cell.
+It also prints how the dynamics fits behaved over all updates: `model_spread` of the fit used,
+that of the fit with the prior at full weight, and how often an update started from an earlier,
+better iterate. `--kl-step` replaces the study's KL budget per step; the figures then go to
+results/bench_local_klK.txt, beside the default study's results/bench_local.txt.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from adroit_learner_node.demo.replay import replay_policy
+from adroit_learner_node.generalize import trials as tr
+from adroit_learner_node.generalize.figures import rate
+from adroit_learner_node.generalize.plan import StudyPlan
+from adroit_learner_node.generalize.stages import atomic_policy
+from adroit_learner_node.generalize.settings import load_settings
+from adroit_learner_node.generalize.study import measure_cell
+from adroit_learner_node.tasks import pickup
+from results import recorded
+
+
+def measure(job: tuple[str, int, int, int, Path, float | None]) -> dict:
+    """Condition i under initialization `init`: the three success rates and the run's rows."""
+    init, i, trials, seed, out, kl_step = job
+    overrides = {"seed": seed, "trials": trials, "local_init": init, "videos": 0}
+    if kl_step is not None:
+        overrides["kl_step"] = kl_step
+    settings = load_settings(None, overrides, out=out / init, workers=1)
+    cell = measure_cell(settings, i, learn=True)
+    plan = StudyPlan(settings)
+    atomic_policy(plan.path(i, "replay.npz"), replay_policy(tr.load_demo_npz(plan.path(i, "demo.npz"))))
+    with tr.TrialPool(1) as pool:
+        replay = pool.map(tr.run_trial, plan.cell_evaluation("fig12a_demo", i).specs)
+    rows = [json.loads(line) for line in (plan.path(i, "run") / "metrics.jsonl").read_text().splitlines()]
+    return {"init": init, "condition": i, "heading_deg": cell.heading_deg, "demo_success": cell.demo_success,
+            "replay": rate(replay), "start": cell.success("fig12c_start"), "learned": cell.success("fig12b_local"),
+            "runs": [{k: r.get(k) for k in ("iteration", "model_spread", "full_prior_spread", "prior_weight", "update_from",
+                                            "returned_iteration", "cost_mean")} for r in rows]}
+
+
+def spread_line(name: str, spreads: list[float]) -> str:
+    s = np.array([np.inf if v is None else v for v in spreads], float)
+    return (f"  {name}: {np.mean(s <= 10) * 100:.0f} % of {len(s)} updates <= 10, median {np.median(s):.3g}, "
+            f"max {np.max(s):.3g}")
+
+
+def arguments() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--init", nargs="+", choices=pickup.DEMO_INITS, default=list(pickup.DEMO_INITS))
+    parser.add_argument("--trials", type=int, default=40, help="cell trials per evaluation (the study: 100)")
+    parser.add_argument("--seed", type=int, default=0, help="study seed")
+    parser.add_argument("--kl-step", type=float, default=None, help="KL budget per step (default: the study's)")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=None, help="a new directory (default: a fresh temporary one)")
+    return parser
+
+
+def main(args) -> None:
+    out = args.out or Path(tempfile.mkdtemp(prefix="bench_local_"))
+    start = time.monotonic()
+    settings = load_settings(None, {}, out=out)
+    jobs = [(init, i, args.trials, args.seed, out, args.kl_step) for init in args.init
+            for i in range(settings.conditions)]
+    kl_step = settings.kl_step if args.kl_step is None else args.kl_step
+    print(f"{len(jobs)} cells x {args.trials} trials each, study seed {args.seed}, KL step {kl_step}, in {out}",
+          flush=True)
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = []
+        for r in pool.map(measure, jobs):
+            results.append(r)
+            print(f"{r['init']:8s} c{r['condition']:02d} {r['heading_deg']:+6.1f} deg: replay {r['replay']:.0%}, "
+                  f"start {r['start']:.0%}, learned {r['learned']:.0%}", flush=True)
+    for init in args.init:
+        mine = [r for r in results if r["init"] == init]
+        print(f"{init}: mean over cells: replay {np.mean([r['replay'] for r in mine]):.1%}, "
+              f"start {np.mean([r['start'] for r in mine]):.1%}, learned {np.mean([r['learned'] for r in mine]):.1%}")
+        runs = [row for r in mine for row in r["runs"]]
+        print(spread_line("model_spread of the fits used", [row["model_spread"] for row in runs]))
+        print(spread_line("model_spread at the prior's full weight", [row["full_prior_spread"] for row in runs]))
+        restarts = sum(row["update_from"] not in (None, row["iteration"]) for row in runs)
+        print(f"  updates from an earlier, better iterate: {restarts} of {len(runs)}")
+    (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+    print(f"done in {time.monotonic() - start:.0f} s; {out}")
+
+
+if __name__ == "__main__":
+    options = arguments().parse_args()
+    with recorded("bench_local" if options.kl_step is None else f"bench_local_kl{options.kl_step:g}"):
+        main(options)

@@ -13,9 +13,15 @@ from rosgraph import ros_env, wait_for
 ADROIT = Path(sys.prefix) / "bin" / "adroit"
 
 
+# A shell starts background jobs with SIGINT ignored, and Python keeps an ignored SIGINT ignored:
+# the command runs as from a terminal, with SIGINT's default action, wherever the suite runs.
+AS_FROM_A_TERMINAL = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+                      "os.execv(sys.argv[1], sys.argv[1:])")
+
+
 def adroit(args: list[str], domain_id: int, log: Path) -> subprocess.Popen:
-    return subprocess.Popen([str(ADROIT), *args], env=ros_env(domain_id), stdout=open(log, "w"),
-                            stderr=subprocess.STDOUT, start_new_session=True)
+    return subprocess.Popen([sys.executable, "-c", AS_FROM_A_TERMINAL, str(ADROIT), *args], env=ros_env(domain_id),
+                            stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def rows(out: Path) -> list[dict]:

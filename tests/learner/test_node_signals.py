@@ -68,3 +68,34 @@ def test_a_second_sigint_during_the_stop_is_ignored(observer, tmp_path, package,
         assert proc.proc.wait(20) == 0, proc.log()
     finally:
         proc.stop()
+
+
+# A signal that lands inside the node's construction (an import of mujoco, say) surfaces as that
+# code's own error, chained to the KeyboardInterrupt; it is still a stop, not a crash.
+SIGNAL_DURING_START_UP = """
+import signal, sys, time
+from adroit_msgs_py.node_main import run_node
+
+def factory():
+    try:
+        # The node's own handler, as the signal reaches it before rclpy's shutdown has run.
+        signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)
+        time.sleep(5)
+    except KeyboardInterrupt as exc:
+        raise RuntimeError("initialization failed") from exc
+    raise AssertionError("the signal did not arrive")
+
+sys.exit(run_node(factory))
+"""
+
+
+def test_a_signal_during_start_up_ends_the_node_with_exit_status_0(tmp_path):
+    import subprocess
+    import sys
+
+    from rosgraph import ros_env
+
+    done = subprocess.run([sys.executable, "-c", SIGNAL_DURING_START_UP], env=ros_env(0), capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "initialization failed" not in done.stderr

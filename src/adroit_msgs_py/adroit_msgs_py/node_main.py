@@ -110,8 +110,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         print(refusal_line(program, exc), file=sys.stderr, flush=True)
         return EXIT_REFUSED
     except Exception:
-        if not rclpy.ok():
-            return 0  # the start-up or a callback interrupted by the shutdown (SIGTERM or SIGINT)
+        if stops.stopping or not rclpy.ok():
+            # The start-up or a callback interrupted by SIGTERM or SIGINT: a signal during an
+            # import, say, surfaces as that import's error rather than as KeyboardInterrupt.
+            return 0
         raise
     finally:
         stops.cleaning_up()

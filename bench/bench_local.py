@@ -27,7 +27,7 @@ import numpy as np
 from adroit_learner_node.demo.replay import replay_policy
 from adroit_learner_node.generalize import trials as tr
 from adroit_learner_node.generalize.figures import rate
-from adroit_learner_node.generalize.plan import StudyPlan
+from adroit_learner_node.generalize.plan import StudyPlan, read_jsonl
 from adroit_learner_node.generalize.stages import atomic_policy
 from adroit_learner_node.generalize.settings import load_settings
 from adroit_learner_node.generalize.study import measure_cell
@@ -47,7 +47,7 @@ def measure(job: tuple[str, int, int, int, Path, float | None]) -> dict:
     atomic_policy(plan.path(i, "replay.npz"), replay_policy(tr.load_demo_npz(plan.path(i, "demo.npz"))))
     with tr.TrialPool(1) as pool:
         replay = pool.map(tr.run_trial, plan.cell_evaluation("fig12a_demo", i).specs)
-    rows = [json.loads(line) for line in (plan.path(i, "run") / "metrics.jsonl").read_text().splitlines()]
+    rows = read_jsonl(plan.path(i, "run") / "metrics.jsonl")
     return {"init": init, "condition": i, "heading_deg": cell.heading_deg, "demo_success": cell.demo_success,
             "replay": rate(replay), "start": cell.success("fig12c_start"), "learned": cell.success("fig12b_local"),
             "runs": [{k: r.get(k) for k in ("iteration", "model_spread", "full_prior_spread", "prior_weight", "update_from",

@@ -19,14 +19,14 @@ strongest prior) within the bound is kept, or, if none is, the one of lowest spr
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from adroit_learner_node.algorithm.config import DynamicsConfig
 from adroit_learner_node.algorithm.dynamics import LinearDynamics, fit_dynamics
 from adroit_learner_node.algorithm.gmm_prior import NIWPrior
-from adroit_learner_node.algorithm.lqg import LinearGaussianController, controller_marginals, model_spread
+from adroit_learner_node.algorithm.lqg import LinearGaussianController, Marginals, controller_marginals, model_spread
 
 
 @dataclass(frozen=True)
@@ -38,12 +38,14 @@ class SelectedFit:
         prior_weight: the prior's weight in it (1: the configured strength; None: no prior).
         model_spread: its spread under the sampling controller.
         full_prior_spread: the spread with the prior at full weight (the fixed-strength fit).
+        marginals: the sampling controller's state-action marginals under `dyn`.
     """
 
     dyn: LinearDynamics
     prior_weight: float | None
     model_spread: float
     full_prior_spread: float
+    marginals: Marginals
 
 
 def prior_weights(min_weight: float) -> list[float]:
@@ -61,21 +63,21 @@ def select_fit(states: np.ndarray, actions: np.ndarray, prior: NIWPrior | None,
                controller: LinearGaussianController, config: DynamicsConfig) -> SelectedFit:
     """The fit of (N, T+1, dx) states and (N, T, du) actions that `controller` produced, with
     the strongest prior weight that reproduces their spread (see the module docstring)."""
-    def fit(weight: float | None) -> tuple[LinearDynamics, float]:
+    def fit(weight: float | None) -> SelectedFit:
         niw = None if weight is None else weighted(prior, weight)
         dyn = fit_dynamics(states, actions, niw, config.regularization, config.initial_state_var_floor)
-        return dyn, model_spread(controller_marginals(dyn, controller), states, config.initial_state_var_floor)
+        marg = controller_marginals(dyn, controller)
+        spread = model_spread(marg, states, config.initial_state_var_floor)
+        return SelectedFit(dyn, weight, spread, spread, marg)
 
     if prior is None:
-        dyn, spread = fit(None)
-        return SelectedFit(dyn, None, spread, spread)
-    dyn, spread = fit(1.0)
-    full, best = spread, (spread, 1.0, dyn)
+        return fit(None)
+    full = best = fit(1.0)
     if config.max_model_spread > 0:
         for weight in prior_weights(config.min_prior_weight)[1:]:
-            if best[0] <= config.max_model_spread:
+            if best.model_spread <= config.max_model_spread:
                 break
-            dyn, spread = fit(weight)
-            if spread < best[0]:
-                best = (spread, weight, dyn)
-    return SelectedFit(best[2], best[1], best[0], full)
+            candidate = fit(weight)
+            if candidate.model_spread < best.model_spread:
+                best = candidate
+    return replace(best, full_prior_spread=full.model_spread)

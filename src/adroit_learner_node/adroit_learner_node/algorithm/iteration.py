@@ -10,7 +10,7 @@
 5. judges the sampled controller against the best iterate so far: if its samples
    cost more by more than their noise, the update starts from the best one again
    (step_size.worse_than_best);
-6. adapts step_mult from the last update's predicted vs sampled improvement;
+6. adapts step_mult from the last update's predicted vs actual improvement;
 7. solves the KL-constrained update from that base with epsilon = kl_step * step_mult * T,
    warm-starting eta from the previous iteration.
 
@@ -41,7 +41,7 @@ from adroit_learner_node.algorithm.dynamics import LinearDynamics, dynamics_arra
 from adroit_learner_node.algorithm.fit_selection import SelectedFit, select_fit
 from adroit_learner_node.algorithm.gmm_prior import make_prior, transition_tuples
 from adroit_learner_node.algorithm.init_policy import initial_controller, initial_state_noise
-from adroit_learner_node.algorithm.lqg import LinearGaussianController, Marginals, controller_marginals
+from adroit_learner_node.algorithm.lqg import LinearGaussianController, Marginals
 from adroit_learner_node.algorithm.step_size import adapt_step_mult, improvements, kl_budget, worse_than_best
 from adroit_learner_node.algorithm.threads import single_threaded_blas
 from adroit_learner_node.algorithm.traj_opt import update_trajectory
@@ -210,15 +210,17 @@ class TrajectoryLearner:
         marks = [time.perf_counter()]
         fit = self._fit(states, actions, marks)
         cost = self.cost.expand(states, actions)
-        sampled, sampled_se = self._sampled_cost(states, actions)
+        summary = self._cost_summary(states, actions)
         marks.append(time.perf_counter())
-        base = self._judge(sampled, sampled_se)
-        predicted, actual = self._adapt_step(cost, controller_marginals(fit.dyn, self.controller))
+        mean, std = summary[:2]
+        base = self._judge(mean, std / np.sqrt(len(states) - 1))  # std over N: the mean's standard error
+        predicted, actual = self._adapt_step(cost, fit.marginals)
         result = update_trajectory(cost, fit.dyn, base.controller, self._epsilon(), self.eta, self.config.traj_opt)
         marks.append(time.perf_counter())
         self._advance(_Fit(cost, fit.dyn, base.controller), result.controller, result.eta, states, actions)
         timings = Timings(*np.diff(marks), marks[-1] - t_start)
-        report = self._report(states, actions, excluded, result, predicted, actual, timings, fit, base.iteration)
+        report = self._report(len(states), excluded, summary, result, predicted, actual, timings, fit,
+                              base.iteration)
         return self.policy(), report
 
     def _fit(self, states: np.ndarray, actions: np.ndarray, marks: list[float]) -> SelectedFit:
@@ -230,11 +232,6 @@ class TrajectoryLearner:
         fit = select_fit(states, actions, niw, self.controller, self.config.dynamics)
         marks.append(time.perf_counter())
         return fit
-
-    def _sampled_cost(self, states: np.ndarray, actions: np.ndarray) -> tuple[float, float]:
-        """Mean total cost of the samples and its standard error."""
-        total = sum(self.cost.term_totals(states, actions).values())
-        return float(np.mean(total)), float(np.std(total, ddof=1) / np.sqrt(len(total)))
 
     def _judge(self, cost_mean: float, cost_se: float) -> _Best:
         """The iterate the next update starts from: the sampled one, unless it is worse than the best."""
@@ -274,10 +271,10 @@ class TrajectoryLearner:
         total = sum(terms.values())
         return float(np.mean(total)), float(np.std(total)), {k: float(np.mean(v)) for k, v in terms.items()}
 
-    def _report(self, states, actions, excluded, result, predicted, actual, timings, fit: SelectedFit,
+    def _report(self, n_samples, excluded, summary, result, predicted, actual, timings, fit: SelectedFit,
                 update_from: int) -> IterationReport:
-        mean, std, terms = self._cost_summary(states, actions)
-        return IterationReport(self.iteration - 1, len(states), excluded, True, mean, std, terms, result.kl,
+        mean, std, terms = summary
+        return IterationReport(self.iteration - 1, n_samples, excluded, True, mean, std, terms, result.kl,
                                result.epsilon, result.eta, self.step_mult, predicted, actual, result.converged,
                                result.dual_iterations, result.eta_raises, result.kept_previous, timings,
                                fit.model_spread, fit.full_prior_spread, fit.prior_weight, update_from)

@@ -1,7 +1,7 @@
 """Local policies in the generalization study's ten cells: replay, start and learned, per cell.
 
     python bench/bench_local.py [--init teleop commands] [--trials 40] [--seed 0] [--kl-step K]
-                                [--workers 2] [--out DIR]
+                                [--variance V] [--workers 2] [--out DIR]
 
 For each initialization and each condition of the default study (its headings, its learning
 settings, its cell trials' headings and seeds, the first --trials of them): the demonstration's
@@ -9,8 +9,10 @@ open-loop replay, the controller the learning starts from (`--init`), and the lo
 learned from it (10 iterations of 5 samples over the cell), each in the condition's cell.
 It also prints how the dynamics fits behaved over all updates: `model_spread` of the fit used,
 that of the fit with the prior at full weight, and how often an update started from an earlier,
-better iterate. `--kl-step` replaces the study's KL budget per step; the figures then go to
-results/bench_local_klK.txt, beside the default study's results/bench_local.txt.
+better iterate. `--kl-step` replaces the study's KL budget per step and `--variance` the first
+controller's exploration variance (`kl_step`, `local_variance`); the figures then go to
+results/bench_local_klK.txt, bench_local_varV.txt or bench_local_klK_varV.txt, beside the
+default study's results/bench_local.txt.
 """
 
 from __future__ import annotations
@@ -35,12 +37,10 @@ from adroit_learner_node.tasks import pickup
 from results import recorded
 
 
-def measure(job: tuple[str, int, int, int, Path, float | None]) -> dict:
+def measure(job: tuple[str, int, int, int, Path, dict]) -> dict:
     """Condition i under initialization `init`: the three success rates and the run's rows."""
-    init, i, trials, seed, out, kl_step = job
-    overrides = {"seed": seed, "trials": trials, "local_init": init, "videos": 0}
-    if kl_step is not None:
-        overrides["kl_step"] = kl_step
+    init, i, trials, seed, out, changed = job
+    overrides = {"seed": seed, "trials": trials, "local_init": init, "videos": 0, **changed}
     settings = load_settings(None, overrides, out=out / init, workers=1)
     cell = measure_cell(settings, i, learn=True)
     plan = StudyPlan(settings)
@@ -66,6 +66,8 @@ def arguments() -> argparse.ArgumentParser:
     parser.add_argument("--trials", type=int, default=40, help="cell trials per evaluation (the study: 100)")
     parser.add_argument("--seed", type=int, default=0, help="study seed")
     parser.add_argument("--kl-step", type=float, default=None, help="KL budget per step (default: the study's)")
+    parser.add_argument("--variance", type=float, default=None,
+                        help="the first controller's exploration variance (default: the study's)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="a new directory (default: a fresh temporary one)")
     return parser
@@ -75,11 +77,12 @@ def main(args) -> None:
     out = args.out or Path(tempfile.mkdtemp(prefix="bench_local_"))
     start = time.monotonic()
     settings = load_settings(None, {}, out=out)
-    jobs = [(init, i, args.trials, args.seed, out, args.kl_step) for init in args.init
+    changed = changed_settings(args)
+    jobs = [(init, i, args.trials, args.seed, out, changed) for init in args.init
             for i in range(settings.conditions)]
-    kl_step = settings.kl_step if args.kl_step is None else args.kl_step
-    print(f"{len(jobs)} cells x {args.trials} trials each, study seed {args.seed}, KL step {kl_step}, in {out}",
-          flush=True)
+    print(f"{len(jobs)} cells x {args.trials} trials each, study seed {args.seed}, "
+          f"KL step {changed.get('kl_step', settings.kl_step)}, "
+          f"variance {changed.get('local_variance', settings.local_variance):g}, in {out}", flush=True)
     with ProcessPoolExecutor(args.workers) as pool:
         results = []
         for r in pool.map(measure, jobs):
@@ -99,7 +102,19 @@ def main(args) -> None:
     print(f"done in {time.monotonic() - start:.0f} s; {out}")
 
 
+def changed_settings(args) -> dict:
+    """The study settings `--kl-step` and `--variance` replace."""
+    changed = {"kl_step": args.kl_step, "local_variance": args.variance}
+    return {k: v for k, v in changed.items() if v is not None}
+
+
+def results_name(args) -> str:
+    """bench_local, with _klK and _varV for the settings replaced."""
+    return "bench_local" + "".join(f"_{short}{v:g}" for short, v in (("kl", args.kl_step), ("var", args.variance))
+                                   if v is not None)
+
+
 if __name__ == "__main__":
     options = arguments().parse_args()
-    with recorded("bench_local" if options.kl_step is None else f"bench_local_kl{options.kl_step:g}"):
+    with recorded(results_name(options)):
         main(options)

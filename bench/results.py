@@ -52,6 +52,6 @@ def recorded(name: str, results_dir: Path = RESULTS_DIR) -> Iterator[None]:
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     header = (f"# {name}: measured {stamp} on a {machine()} machine "
               f"(load average {os.getloadavg()[0]:.2f} at the end)\n"
-              f"# command: python bench/{name}.py {' '.join(sys.argv[1:])}".rstrip() + "\n")
+              f"# command: python bench/{Path(sys.argv[0]).name} {' '.join(sys.argv[1:])}".rstrip() + "\n")
     results_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(results_dir / f"{name}.txt", header + tee.copy.getvalue())

@@ -168,6 +168,13 @@ def test_reduced_study_writes_every_artifact_and_resumes(tmp_path, monkeypatch):
     assert np.max(np.abs(first.k - np.asarray(demo.u)[:len(first.k)])) <= 1e-12
     with pytest.raises(ValueError, match="local_init"):
         replace(settings, local_init="replay")
+    # local_variance is the first controller's exploration variance, for either start.
+    eye = np.eye(first.chol.shape[1])
+    np.testing.assert_allclose(first.chol, np.sqrt(settings.local_variance) * np.broadcast_to(eye, first.chol.shape))
+    wider_job = Study(replace(settings, local_variance=1e-3)).learning_jobs()[0]
+    np.testing.assert_allclose(local_learning(wider_job)[2].policy().chol[0], np.sqrt(1e-3) * eye)
+    with pytest.raises(ValueError, match="local_variance"):
+        replace(settings, local_variance=0.0)
     assert "`learn_cell: true`" in report
     # The networks' data start over each condition's cell too (nn_data_cell).
     # Each episode starts at its own heading (within the initial-state noise, which moves the tube too).

@@ -23,7 +23,7 @@ from adroit_msgs_py.policy_payloads import SELECTOR_FULL_STATE, SELECTOR_PROPRIO
 from adroit_learner_node.algorithm.config import OVER_BUDGET, TrajOptConfig
 from adroit_learner_node.demo import operator
 from adroit_learner_node.generalize.trials import default_workers
-from adroit_learner_node.tasks.pickup import DEMO_INITS
+from adroit_learner_node.tasks.pickup import DEMO_INITS, DEMO_VARIANCE
 
 DEFAULT_CONFIG = Path(__file__).parent / "data" / "study.yaml"
 """The default study file: the paper's section 8 with this project's defaults."""
@@ -84,6 +84,8 @@ class StudySettings:
         over_budget: the local policies' `TrajOptConfig.over_budget` ("keep" or "nearest").
         local_init: the local policies' first controller (`pickup.DEMO_INITS`): "teleop", the
             teleop law of the demonstration, or "commands", its commands (the paper's).
+        local_variance: that controller's exploration variance (valve units^2,
+            `pickup.DEMO_VARIANCE`).
         trials: per evaluation cell (neighborhood, whole range, random orientations).
         cv_trials: per cross-validation cell at a named condition (None: trials // 5, >= 2).
         nn_samples: episodes of each local policy in the networks' training data (paper: 50).
@@ -119,6 +121,7 @@ class StudySettings:
     kl_step: float = 0.1
     over_budget: str = TrajOptConfig.over_budget
     local_init: str = "teleop"
+    local_variance: float = DEMO_VARIANCE
     trials: int = 100
     cv_trials: int | None = None
     nn_samples: int = 50
@@ -165,8 +168,9 @@ class StudySettings:
                  f"expected one of {list(OVER_BUDGET)}, got {self.over_budget!r}")
         _require(self.local_init in DEMO_INITS, "local_init",
                  f"expected one of {list(DEMO_INITS)}, got {self.local_init!r}")
-        _require(math.isfinite(self.kl_step) and self.kl_step > 0, "kl_step",
-                 f"expected a finite value > 0, got {self.kl_step}")
+        for name in ("kl_step", "local_variance"):
+            value = getattr(self, name)
+            _require(math.isfinite(value) and value > 0, name, f"expected a finite value > 0, got {value}")
         _require(1 <= self.nn_seeds <= 10, "nn_seeds", f"expected 1..10, got {self.nn_seeds}")
         _require(self.nn_select_trials >= 1, "nn_select_trials", f"expected >= 1, got {self.nn_select_trials}")
         _require(1 <= self.nn_ensemble <= 10, "nn_ensemble", f"expected 1..10, got {self.nn_ensemble}")

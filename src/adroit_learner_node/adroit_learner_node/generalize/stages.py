@@ -96,6 +96,7 @@ class LearnJob:
     heading_spread_deg: float = 0.0
     init_noise: float = 0.0
     init: str = "teleop"
+    variance: float = pickup.DEMO_VARIANCE
 
 
 @dataclass(frozen=True)
@@ -122,7 +123,8 @@ def local_learning(job: LearnJob):
     demo = tr.load_demo_npz(job.demo)
     task = make_task("pickup", "demo", demo=demo, horizon=job.horizon)
     config = pickup.learner_config(task_config("pickup"))
-    config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job.kl_step, over_budget=job.over_budget))
+    config = replace(config, traj_opt=replace(config.traj_opt, kl_step=job.kl_step, over_budget=job.over_budget),
+                     init_policy=replace(config.init_policy, demo_variance=job.variance))
     if job.init_noise > 0:
         config = replace(config, init_policy=replace(config.init_policy, initial_state_noise=job.init_noise,
                                                      robustify_from_iteration=0))
@@ -201,7 +203,8 @@ def learning_jobs(plan: StudyPlan) -> list[LearnJob]:
                      start=plan.path(i, "start.npz"), iterations=s.iterations, samples=s.samples, horizon=s.horizon,
                      kl_step=s.kl_step, over_budget=s.over_budget, seed=seeds.local_policy_run(s.seed, i),
                      heading_spread_deg=plan.half_cell if s.learn_cell else 0.0,
-                     init_noise=s.init_noise if s.learn_cell else 0.0, init=s.local_init)
+                     init_noise=s.init_noise if s.learn_cell else 0.0, init=s.local_init,
+                     variance=s.local_variance)
             for i in range(s.conditions)]
 
 

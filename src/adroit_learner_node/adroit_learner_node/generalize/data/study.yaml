@@ -17,6 +17,9 @@ learn_cell: true
 # The first controller: "teleop" (the teleop law that made the demonstration, a feedback
 # controller) or "commands" (the demonstration's commands with small noise, as the paper).
 local_init: teleop
+# Its exploration variance, valve units^2 (std 0.003: wider noise on the commands integrates
+# into pressures that drop the tube).
+local_variance: 1.0e-5
 
 # Trials per evaluation, and per cross-validation cell (null: trials // 5, at least 2).
 trials: 100

@@ -258,6 +258,42 @@ def test_evaluation_is_deterministic_for_a_seed(demo0, tmp_path):
     assert evaluate.parse_headings("-15:15:5") == [-15, -10, -5, 0, 5, 10, 15]
 
 
+def test_a_drop_is_a_tube_lifted_and_then_below_the_lift_height():
+    from adroit_msgs_py.layout import HAND_OBJECT as lay
+
+    def trial(heights_m):
+        states = np.zeros((len(heights_m), lay.dim))
+        states[:, lay.slice("obj_pos")] = [[0.0, 0.0, z] for z in heights_m]  # lying along x
+        return states
+
+    high, low = pickup.SuccessRule().lift_height_m + 0.02, 0.015
+    assert pickup.dropped(trial([low, high, high, low]), lay)
+    assert not pickup.dropped(trial([low, high, high, high]), lay)  # still held
+    assert not pickup.dropped(trial([low, low, low]), lay)  # never lifted
+    figures = pickup.pickup_figures(lay)(np.stack([trial([low, high, low]), trial([low, high, high])]))
+    assert figures["dropped"] == 1
+
+
+def test_evaluate_task_pickup_writes_rollouts_of_the_replayed_demonstration(demo0, tmp_path):
+    import json
+
+    from adroit_learner_node.cli import main
+    from adroit_learner_node.demo.replay import replay_policy
+    from adroit_policy_node.policy_files import save_policy
+
+    path = save_policy(tmp_path / "replay.npz", replay_policy(demo0))
+    out = tmp_path / "eval"
+    assert main(["evaluate", str(path), "--task", "pickup", "--headings", "0", "--trials", "2", "--init-noise", "0",
+                 "--out", str(out), "--rollouts", "--workers", "1"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    roll = np.load(out / "rollouts.npz")
+    # Noise-free at its own heading the replay is the demonstration: it lifts the tube, twice.
+    assert summary["success_rate"] == 1.0 and summary["drop_rate"] == 0.0 and summary["per_angle"][0]["trials"] == 2
+    assert roll["success"].tolist() == [True, True] and (out / "success_map.png").exists()
+    np.testing.assert_allclose(roll["actions"][0], np.clip(demo0.u, -1, 1), atol=1e-12)
+    assert roll["touch"].shape == (2, len(demo0.u) + 1, 21) and roll["touch"].max() > 0
+
+
 def test_scripted_recording_through_the_lockstep_graph_is_the_in_process_demonstration(domain_id, tmp_path, demo0):
     """`adroit demo record --operator scripted` (sim, teleop and operator processes, lockstep)
     records exactly `demonstrate(0)`: each frame is answered with the glove angles of its own

@@ -133,11 +133,21 @@ def evaluate(states: np.ndarray, layout: StateLayout, rule: SuccessRule = Succes
                          float(pos[2]), align, speed, spin, lifted, aligned, stationary)
 
 
+def dropped(states: np.ndarray, layout: StateLayout, rule: SuccessRule = SuccessRule()) -> bool:
+    """Whether one trial's (T+1, dx) states lift the tube (both ends at `rule.lift_height_m`)
+    at some frame and end with it below that height."""
+    states = np.asarray(states, dtype=float)
+    ends_z = tube_ends(states[:, layout.slice("obj_pos")], states[:, layout.slice("obj_rot")])[..., 2]
+    lifted = np.all(ends_z >= rule.lift_height_m, axis=-1)
+    return bool(np.any(lifted) and not lifted[-1])
+
+
 def pickup_figures(layout: StateLayout, rule: SuccessRule = SuccessRule()) -> Callable[[np.ndarray], dict]:
-    """Task figures over (N, T+1, dx) states: success rate and mean final tube height (m)."""
+    """Task figures over (N, T+1, dx) states: success rate, drops (`dropped`) and mean final tube height (m)."""
     def figures(states: np.ndarray) -> dict[str, float]:
         outcomes = [evaluate(s, layout, rule) for s in states]
         return {"success_rate": float(np.mean([o.success for o in outcomes])),
+                "dropped": int(sum(dropped(s, layout, rule) for s in states)),
                 "lift_height_m": float(np.mean([o.height_m for o in outcomes])),
                 "min_end_height_m": float(np.mean([min(o.end_heights_m) for o in outcomes]))}
     return figures

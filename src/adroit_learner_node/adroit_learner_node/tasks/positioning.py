@@ -3,7 +3,8 @@
 Variants: ``assisted`` (palm down: finger flexion helped by gravity, the default)
 and ``against`` (palm up), each with the target poses of `POSITIONING_TARGETS`
 (``curl`` the default, ``point``). Cost: ||q - q*||^2 + 0.001 ||u||^2, final
-10 ||q - q*||^2. Figure: the final joint error, mean over samples and joints.
+10 ||q - q*||^2. Figure: the final joint error, mean over samples and joints. Success: a
+sample whose final joint error, mean over its joints, is within `SUCCESS_JOINT_ERROR_RAD`.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from adroit_sim_node.settings import SimSettings
 VARIANTS = ("assisted", "against")
 HORIZON = 50
 """T of positioning: 2.5 s at 20 Hz."""
+SUCCESS_JOINT_ERROR_RAD = 0.05
+"""A positioning succeeds when its final joint error, mean over the joints, is within this (about 3 deg)."""
 
 
 def _fingers(j2: float, j1: float, fingers=("FF", "MF", "RF", "LF")) -> dict[str, float]:
@@ -36,10 +39,11 @@ POSITIONING_TARGETS: dict[str, np.ndarray] = {
 
 
 def final_joint_error(q_target: np.ndarray, lay: StateLayout) -> Callable[[np.ndarray], dict[str, float]]:
-    """Figures of positioning: mean over samples and joints of |q_T - q*| (rad)."""
+    """Figures of positioning: mean over samples and joints of |q_T - q*| (rad), and the success rate."""
     def figures(states: np.ndarray) -> dict[str, float]:
         err = np.abs(states[:, -1, lay.slice("q")] - q_target)
-        return {"final_joint_error_rad": float(err.mean())}
+        return {"final_joint_error_rad": float(err.mean()),
+                "success_rate": float(np.mean(err.mean(axis=1) <= SUCCESS_JOINT_ERROR_RAD))}
     return figures
 
 

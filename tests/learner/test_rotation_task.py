@@ -44,6 +44,9 @@ def test_rotations_about_the_vertical_hold_the_wrist_flexion_closed_and_the_poli
                 "cw-no-wrist": WRIST_CYLINDERS, "horizontal-cw": (), "horizontal-ccw": ()}
     for variant, closed in expected.items():
         assert make_task("rotation", variant).closed_valves == closed
+        # cw-no-wrist also locks both wrist joints in the model (the paper's locked wrist).
+        locked = make_task("rotation", variant).sim.driver_config().locked_joints
+        assert locked == (("WRJ1", "WRJ0") if variant == "cw-no-wrist" else ()), variant
     task = make_task("rotation", "cw", horizon=5)
     learner = TrajectoryLearner(task_config("rotation"), task.cost, task.horizon, task.layout.dim, 40)
     policy = close_valves(learner.policy(), task.closed_valves)

@@ -153,3 +153,45 @@ def test_a_dropped_tube_lands_on_the_floor_below_the_rotation_hand():
     driver.step(1000)
     z = tube_pose(driver)[0][2]
     assert abs(z - (scenes.TABLE_HEIGHT_M + scenes.TUBE_RADIUS_M)) < 0.005
+
+
+
+@pytest.mark.parametrize("driver", ["mujoco", "mock"])
+def test_a_locked_wrist_holds_its_start_whatever_its_cylinders_do(driver):
+    """`locked_joints` fixes joints in the model itself (the paper's physically locked wrist):
+    the wrist's cylinders driven full one way, then the other, move it by under 0.02 rad,
+    while the same commands swing a free wrist by tenths of a radian."""
+    from adroit_msgs_py.layout import CYLINDER_NAMES, WRIST_JOINTS
+    from adroit_sim_node.settings import SimSettings, open_driver
+
+    wrist = [JOINT_NAMES.index(j) for j in WRIST_JOINTS]
+    push = np.zeros(len(CYLINDER_NAMES))
+    push[[CYLINDER_NAMES.index(c) for c in ("WRJ1r", "WRJ0u")]] = 1.0
+    push[[CYLINDER_NAMES.index(c) for c in ("WRJ1l", "WRJ0d")]] = -1.0
+    travel = {}
+    for locked in ("", ",".join(WRIST_JOINTS)):
+        settings = SimSettings(driver=driver, scene="rotation", hand_pose="cup", locked_joints=locked)
+        hand = open_driver(settings)
+        hand.reset(settings.initial_state(draw=0))
+        start, most = hand.read().q[wrist], 0.0
+        for u in (push, -push):
+            for _ in range(30):
+                hand.write(u)
+                hand.step(25)
+                most = max(most, float(np.max(np.abs(hand.read().q[wrist] - start))))
+        travel[bool(locked)] = most
+        hand.deactivate()
+    assert travel[True] < 0.02 and travel[False] > 0.3, travel
+
+
+def test_a_driver_that_cannot_lock_joints_refuses_a_configuration_that_locks_them():
+    from adroit_sim_node.driver import ConfigurationError
+    from adroit_sim_node.mock_driver import MockDriver
+
+    class CannotLock(MockDriver):
+        name = "cannot_lock"
+        supports_locked_joints = False
+
+    with pytest.raises(ConfigurationError, match="cannot_lock: cannot lock joints WRJ1, WRJ0"):
+        CannotLock().configure(DriverConfig(locked_joints=("WRJ1", "WRJ0")))
+    CannotLock().configure(DriverConfig())  # nothing locked: configured as before

@@ -18,7 +18,7 @@ from adroit_sim_node.settings import PARAMETERS, SimSettings, open_driver
 
 
 def test_every_parameter_has_a_field_and_the_defaults_are_the_configs():
-    assert len({p.name for p in PARAMETERS}) == len(PARAMETERS) == 26
+    assert len({p.name for p in PARAMETERS}) == len(PARAMETERS) == 27
     values = SimSettings().ros_parameters()
     assert list(values) == [p.name for p in PARAMETERS]
     assert values[names.PARAM_INITIAL_HEADING] == 0.0 and values[names.PARAM_DRIVER] == "mujoco"
@@ -59,6 +59,8 @@ def test_parameters_map_onto_the_settings_and_back():
     (dict(pneumatics_model=1), "pneumatics_model"),
     (dict(noise=NoiseConfig(touch_n=2.0)), "noise.touch_n"),
     (dict(driver=""), "driver"),
+    (dict(locked_joints="WRJ0,elbow"), "locked_joints"),
+    (dict(locked_joints="WRJ0,WRJ0"), "locked_joints"),
 ])
 def test_a_bad_value_is_refused_naming_its_field(change, field):
     with pytest.raises(ValueError, match=f"^{field}: "):

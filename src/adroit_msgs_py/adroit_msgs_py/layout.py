@@ -68,6 +68,8 @@ TENDON_PREFIX = "T_"
 COUPLING_TENDONS: tuple[str, ...] = ("T_FFJ1c", "T_MFJ1c", "T_RFJ1c", "T_LFJ1c")
 """The 4 DIP-PIP coupling tendons (not actuated)."""
 
+WRIST_JOINTS: tuple[str, ...] = ("WRJ1", "WRJ0")
+"""The wrist's joints: deviation (WRJ1) and flexion (WRJ0)."""
 WRIST_CYLINDERS: tuple[str, ...] = ("WRJ1r", "WRJ1l", "WRJ0u", "WRJ0d")
 """The cylinders of the two wrist joints (deviation WRJ1, flexion WRJ0)."""
 WRIST_FLEXION_CYLINDERS: tuple[str, ...] = ("WRJ0u", "WRJ0d")

@@ -174,11 +174,14 @@ class DriverConfig:
         scene: the scene (simulated drivers build it; hardware checks it matches).
         pneumatics: supply, time constant and force ratings.
         noise: sensor noise of simulated drivers.
+        locked_joints: joints (`JOINT_NAMES`) fixed at their initial angle, as a mechanical lock
+            would: a driver serves them only if it `supports_locked_joints`.
     """
 
     scene: SceneConfig = field(default_factory=lambda: scene_config("positioning"))
     pneumatics: PneumaticsConfig = field(default_factory=PneumaticsConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    locked_joints: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -246,6 +249,9 @@ class HandDriver(ABC):
     name: ClassVar[str] = "driver"
     supports_reset: ClassVar[bool] = False
     supports_step: ClassVar[bool] = False
+    supports_locked_joints: ClassVar[bool] = False
+    """Whether the driver can hold `DriverConfig.locked_joints` fixed (a simulation, or a hand
+    with that joint locked)."""
     measures: ClassVar[frozenset[str]] = frozenset()
     """The optional sensor groups (`SENSOR_GROUPS`) this driver measures."""
     stamps: ClassVar[str] = STAMPS_SYSTEM
@@ -261,6 +267,9 @@ class HandDriver(ABC):
         """Build or connect for `config`; raises ConfigurationError if it cannot be served."""
         if self._state == "active":
             raise LifecycleError(f"{self.name}: deactivate before configuring again")
+        if config.locked_joints and not self.supports_locked_joints:
+            raise ConfigurationError(f"{self.name}: cannot lock joints {', '.join(config.locked_joints)} "
+                                     "(supports_locked_joints is False)")
         self.on_configure(config)
         self.config = config
         self._state = "inactive"

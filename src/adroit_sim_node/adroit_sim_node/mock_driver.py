@@ -66,6 +66,7 @@ class MockDriver(HandDriver):
     name = "mock"
     supports_reset = True
     supports_step = True
+    supports_locked_joints = True
     measures = frozenset((SENSOR_JOINT_EFFORT, SENSOR_PRESSURE_RATE, SENSOR_OBJECT_POSE))
     stamps = STAMPS_SIMULATION
     physics_dt_s = PHYSICS_STEP_S
@@ -119,6 +120,8 @@ class MockDriver(HandDriver):
         scene = self.config.scene
         rng = initial.rng()
         self._q = scenes.initial_joints(initial, scene, rng)
+        self._locked = [JOINT_NAMES.index(j) for j in self.config.locked_joints]
+        self._locked_q = self._q[self._locked].copy()
         self._qdot = np.zeros(N_JOINTS)
         self._markers = None
         if scene.has_object:
@@ -165,6 +168,7 @@ class MockDriver(HandDriver):
         self._q[_ACTUATED] += PHYSICS_STEP_S * V_MAX_RAD_S * (p[_SECOND] - p[_FIRST]) / p_s
         self._q = np.clip(self._q, self._limits[:, 0], self._limits[:, 1])
         self._q[_DIP] = np.minimum(scenes.DIP_PIP_RATIO * self._q[_PIP], self._limits[_DIP, 1])
+        self._q[self._locked] = self._locked_q
 
     def on_read(self) -> HandReading:
         force = self.pneumatics.force_n()

@@ -28,7 +28,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -206,8 +206,22 @@ def add_view(spec: mujoco.MjSpec) -> None:
     spec.visual.global_.offheight = 960
 
 
-def build_spec(scene: scenes.SceneConfig, pneumatics: PneumaticsConfig) -> mujoco.MjSpec:
-    """The full spec of `scene`: hand, actuators, solver, mount, floor/table, tube."""
+LOCK_SOLREF = (0.004, 1.0)
+"""Time constant (s) and damping ratio of a joint lock: twice the 2 ms step, the stiffest MuJoCo
+keeps stable, so the wrist's full 120 N cylinders move a locked joint by well under 0.02 rad."""
+
+
+def add_joint_locks(spec: mujoco.MjSpec, joints: tuple[str, ...]) -> None:
+    """Hold each joint at a fixed angle (equality ``lock_<joint>``; the angle is set at each reset
+    in ``eq_data[id, 0]``): the model's own mechanical lock, whatever the valves do."""
+    for joint in joints:
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name=f"lock_{joint}", name1=joint,
+                          objtype=mujoco.mjtObj.mjOBJ_JOINT, solref=list(LOCK_SOLREF))
+
+
+def build_spec(scene: scenes.SceneConfig, pneumatics: PneumaticsConfig,
+               locked_joints: tuple[str, ...] = ()) -> mujoco.MjSpec:
+    """The full spec of `scene`: hand, actuators, solver, mount, floor/table, tube, joint locks."""
     spec = load_hand_spec()
     strip_unused(spec)
     add_tendon_actuators(spec, pneumatics)
@@ -216,6 +230,7 @@ def build_spec(scene: scenes.SceneConfig, pneumatics: PneumaticsConfig) -> mujoc
     add_floor(spec, scene)
     if scene.has_object:
         add_tube(spec)
+    add_joint_locks(spec, locked_joints)
     add_view(spec)
     return spec
 
@@ -232,6 +247,8 @@ class HandModel:
         tube_qpos_adr, tube_dof_adr: the tube's free joint addresses, or -1 without a tube.
         marker_offsets: (2, 3) marker positions in the tube frame (m), `MARKER_NAMES` order.
         coupling_jacobian: (4, 24) joint coefficients of the `COUPLING_TENDONS`.
+        lock_ids, locked_joints: the equality ids of the joint locks, and the indices in
+            `JOINT_NAMES` of the joints they hold.
     """
 
     model: mujoco.MjModel
@@ -243,6 +260,8 @@ class HandModel:
     tube_dof_adr: int
     marker_offsets: np.ndarray
     coupling_jacobian: np.ndarray
+    lock_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    locked_joints: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
     @property
     def has_tube(self) -> bool:
@@ -270,9 +289,10 @@ def _tendon_rows(model: mujoco.MjModel, tendon_names) -> np.ndarray:
     return rows
 
 
-def compile_hand(scene: scenes.SceneConfig, pneumatics: PneumaticsConfig) -> HandModel:
-    """Compile `scene` and resolve every index by name."""
-    model = build_spec(scene, pneumatics).compile()
+def compile_hand(scene: scenes.SceneConfig, pneumatics: PneumaticsConfig,
+                 locked_joints: tuple[str, ...] = ()) -> HandModel:
+    """Compile `scene` (with `locked_joints` held fixed) and resolve every index by name."""
+    model = build_spec(scene, pneumatics, locked_joints).compile()
     joints = _ids(model, mujoco.mjtObj.mjOBJ_JOINT, JOINT_NAMES)
     sensors = _ids(model, mujoco.mjtObj.mjOBJ_SENSOR, [f"ST_{s}" for s in TOUCH_SITE_NAMES])
     tube_q = tube_v = -1
@@ -291,6 +311,8 @@ def compile_hand(scene: scenes.SceneConfig, pneumatics: PneumaticsConfig) -> Han
         tube_dof_adr=tube_v,
         marker_offsets=offsets,
         coupling_jacobian=_tendon_rows(model, COUPLING_TENDONS),
+        lock_ids=_ids(model, mujoco.mjtObj.mjOBJ_EQUALITY, [f"lock_{j}" for j in locked_joints]),
+        locked_joints=np.array([JOINT_NAMES.index(j) for j in locked_joints], int),
     )
 
 

@@ -52,13 +52,14 @@ class MujocoDriver(HandDriver):
     name = "mujoco"
     supports_reset = True
     supports_step = True
+    supports_locked_joints = True
     measures = frozenset(SENSOR_GROUPS)
     stamps = STAMPS_SIMULATION
     physics_dt_s = PHYSICS_STEP_S
 
     def on_configure(self, config: DriverConfig) -> None:
         try:
-            self.hand: HandModel = compile_hand(config.scene, config.pneumatics)
+            self.hand: HandModel = compile_hand(config.scene, config.pneumatics, config.locked_joints)
         except ValueError as exc:  # mujoco reports compile errors as ValueError
             raise ConfigurationError(f"mujoco: cannot build scene {config.scene.name!r}: {exc}") from exc
         self.data = mujoco.MjData(self.hand.model)
@@ -129,6 +130,8 @@ class MujocoDriver(HandDriver):
         rng = initial.rng()
         scene = self.config.scene
         d.qpos[hand.qpos_adr] = scenes.initial_joints(initial, scene, rng)
+        # Locked joints hold their initial angle (polycoef a0 of the joint equality; qpos0 is 0).
+        m.eq_data[hand.lock_ids, 0] = d.qpos[hand.qpos_adr[hand.locked_joints]]
         if hand.has_tube:
             pos, quat = scenes.initial_object_pose(initial, scene, rng)
             d.qpos[hand.tube_qpos_adr:hand.tube_qpos_adr + 3] = pos

@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 
 from adroit_msgs_py import names
+from adroit_msgs_py.layout import JOINT_NAMES
 from adroit_sim_node import scenes
 from adroit_sim_node.driver import DriverConfig, HandDriver, resolve_driver
 from adroit_sim_node.mocap import NoiseConfig
@@ -72,6 +73,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(names.PARAM_PNEUMATICS_MODEL, "pneumatics_model", "law of the cylinder pressures: "
                   "first_order (valves only) | chamber (valves and piston stroke: an air spring)",
                   read_only=True),
+    ParameterSpec(names.PARAM_LOCKED_JOINTS, "locked_joints", "joints fixed in the model at their initial "
+                  "angle, comma-separated ('' = none; WRJ0,WRJ1 locks the wrist)", read_only=True),
     ParameterSpec(names.PARAM_FINGER_FORCE, "finger_force_n", "finger tendon force at supply pressure, N",
                   (1.0, 200.0)),
     ParameterSpec(names.PARAM_WRIST_FORCE, "wrist_force_n", "wrist tendon force at supply pressure, N",
@@ -126,6 +129,8 @@ class SimSettings:
             (`PneumaticsConfig`).
         pneumatics_model: the law of the pressures, one of `pneumatics.PNEUMATICS_MODELS`
             (`PneumaticsConfig.model`).
+        locked_joints: comma-separated `JOINT_NAMES` held at their initial angle by the model
+            itself, as a mechanical lock ("" = none; `DriverConfig.locked_joints`).
         command_timeout_s: realtime watchdog, s.
         reset_match_timeout_s: lockstep reset's wait for matched subscribers, s.
         driver_timeout_s, driver_reset_timeout_s: deadlines of driver calls, s.
@@ -146,6 +151,7 @@ class SimSettings:
     supply_pressure_kpa: float = _PNEUMATICS.supply_pressure_kpa
     time_constant_s: float = _PNEUMATICS.time_constant_s
     pneumatics_model: str = _PNEUMATICS.model
+    locked_joints: str = ""
     finger_force_n: float = _PNEUMATICS.finger_force_n
     wrist_force_n: float = _PNEUMATICS.wrist_force_n
     command_timeout_s: float = 0.5
@@ -175,12 +181,21 @@ class SimSettings:
         if self.pneumatics_model not in PNEUMATICS_MODELS:
             raise ValueError(f"pneumatics_model: expected one of {PNEUMATICS_MODELS}, "
                              f"got {self.pneumatics_model!r}")
+        unknown = [j for j in self.locked_joint_names if j not in JOINT_NAMES]
+        if unknown or len(set(self.locked_joint_names)) != len(self.locked_joint_names):
+            raise ValueError(f"locked_joints: expected distinct joint names separated by commas, got "
+                             f"{self.locked_joints!r}" + (f" ({unknown[0]!r} is not a joint)" if unknown else ""))
         scenes.scene_config(self.scene, self.gravity)  # scene, gravity and their combination
         if self.hand_pose and self.hand_pose not in scenes.HAND_POSES:
             raise ValueError(f"hand_pose: unknown pose {self.hand_pose!r}; expected one of "
                              f"{sorted(scenes.HAND_POSES)}")
 
     # -- what a driver is given ------------------------------------------------
+    @property
+    def locked_joint_names(self) -> tuple[str, ...]:
+        """`locked_joints` as a tuple of joint names."""
+        return tuple(j.strip() for j in self.locked_joints.split(",") if j.strip())
+
     def driver_config(self) -> DriverConfig:
         """The driver's configuration: scene, pneumatics and sensor noise."""
         return DriverConfig(
@@ -190,6 +205,7 @@ class SimSettings:
                 finger_force_n=self.finger_force_n, wrist_force_n=self.wrist_force_n,
                 model=self.pneumatics_model),
             noise=self.noise,
+            locked_joints=self.locked_joint_names,
         )
 
     def initial_state(self, draw: int) -> scenes.InitialState:

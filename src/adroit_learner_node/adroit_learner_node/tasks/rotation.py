@@ -2,8 +2,8 @@
 
 The tube rests in the up-facing hand. Variants: ``cw`` (default), ``ccw``,
 ``cw-ccw`` (clockwise to the target by mid-episode, then back), ``cw-no-wrist``
-(the wrist's four valves held closed, so its pressures and posture hold: the
-pneumatic analogue of the paper's physically locked wrist), and ``horizontal-cw``
+(the wrist physically locked, as in the paper: both wrist joints fixed in the
+model at their start, `ROTATION_LOCKED_JOINTS`, and their valves closed), and ``horizontal-cw``
 / ``horizontal-ccw`` (tilting the tube about the horizontal axis perpendicular
 to it). The vertical rotations (``cw``, ``ccw``, ``cw-ccw``) hold the wrist's
 flexion closed and start with the wrist deviated against the turn
@@ -49,7 +49,9 @@ ROTATION_CLOSED_VALVES = {
 """Valves each rotation variant holds closed. About the vertical, the wrist's flexion (WRJ0)
 only tilts the palm, and the tube then slides towards the fingers and falls: left free, the
 learner drove WRJ0 to its limit and dropped the tube in up to 4 of 5 samples per iteration.
-The wrist-locked variant closes both wrist joints, as in the paper."""
+The wrist-locked variant closes both wrist joints' valves too."""
+ROTATION_LOCKED_JOINTS = {"cw-no-wrist": layout.WRIST_JOINTS}
+"""Joints each rotation variant fixes in the model (the sim's `locked_joints`)."""
 
 
 def rotation_targets(variant: str, T: int, yaw0: float = 0.0) -> np.ndarray:
@@ -103,7 +105,8 @@ def rotation(variant: str = "cw", horizon: int = HORIZON) -> TaskSpec:
     cost = rotation_cost(lay, q_start, p_target, targets)
     closed = ROTATION_CLOSED_VALVES.get(variant, ())
     return TaskSpec(
-        "rotation", variant, SimSettings(scene="rotation", hand_pose=start_pose),
+        "rotation", variant, SimSettings(scene="rotation", hand_pose=start_pose,
+                                         locked_joints=",".join(ROTATION_LOCKED_JOINTS.get(variant, ()))),
         lay, horizon, cost, rotation_figures(targets, lay, variant == "cw-ccw"),
         "final_object_angle_error_deg", closed,
     )

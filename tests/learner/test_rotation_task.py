@@ -1,6 +1,7 @@
 """The rotation task's own settings: its shipped learner configuration, start pose and cost."""
 
 import numpy as np
+import pytest
 
 from adroit_learner_node.algorithm.config import LearnerConfig
 from adroit_learner_node.inprocess import InProcessSampleSource
@@ -68,3 +69,23 @@ def test_the_mean_zero_first_controller_keeps_the_tube_in_the_hand():
     assert figures["dropped"] == 0
     pos = sample.states[:, task.layout.slice("obj_pos")]
     assert np.abs(pos - pos[0]).max() < 0.01
+
+
+def test_fingers_in_contact_counts_each_finger_once_and_wrist_travel_is_the_largest_excursion():
+    from adroit_learner_node.tasks.rotation import CONTACT_FORCE_N, fingers_in_contact, wrist_travel
+    from adroit_msgs_py.layout import HAND_OBJECT, JOINT_NAMES, N_TOUCH, TOUCH_SITE_NAMES
+
+    touch = np.zeros((4, N_TOUCH))
+    touch[1, TOUCH_SITE_NAMES.index("Tch_fftip")] = 2 * CONTACT_FORCE_N
+    touch[2, TOUCH_SITE_NAMES.index("Tch_ffmiddle")] = 2 * CONTACT_FORCE_N  # the same finger again
+    touch[3, TOUCH_SITE_NAMES.index("Tch_thproximal")] = 2 * CONTACT_FORCE_N
+    touch[:, TOUCH_SITE_NAMES.index("Tch_palm")] = 10.0  # the palm is not a finger
+    touch[:, TOUCH_SITE_NAMES.index("Tch_lftip")] = 0.5 * CONTACT_FORCE_N  # below the threshold
+    assert fingers_in_contact(touch) == 2
+    with pytest.raises(ValueError, match="touch"):
+        fingers_in_contact(touch[:, :5])
+    states = np.zeros((3, HAND_OBJECT.dim))
+    q = HAND_OBJECT.slice("q")
+    states[:, q.start + JOINT_NAMES.index("WRJ1")] = [0.1, 0.13, 0.08]
+    states[:, q.start + JOINT_NAMES.index("FFJ2")] = [0.0, 1.0, 0.0]  # a finger is not the wrist
+    assert wrist_travel(states, HAND_OBJECT) == pytest.approx(0.03)

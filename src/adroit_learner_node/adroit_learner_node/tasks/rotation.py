@@ -88,6 +88,29 @@ def rotation_figures(targets: np.ndarray, lay: StateLayout, check_mid: bool) -> 
     return figures
 
 
+FINGERS = ("ff", "mf", "rf", "lf", "th")
+"""The fingers, as the touch sites name them."""
+CONTACT_FORCE_N = 0.1
+"""A touch site is in contact when its normal force exceeds this (ten times the sensor noise)."""
+
+
+def fingers_in_contact(touch: np.ndarray) -> int:
+    """How many fingers touch something at some frame of one trial's (T+1, 21) touch forces (N):
+    a finger counts when one of its tip, middle or proximal sites exceeds `CONTACT_FORCE_N`."""
+    touch = np.asarray(touch, float)
+    if touch.ndim != 2 or touch.shape[1] != layout.N_TOUCH:
+        raise ValueError(f"touch: expected (T+1, {layout.N_TOUCH}), got {touch.shape}")
+    peak = dict(zip(layout.TOUCH_SITE_NAMES, touch.max(axis=0)))
+    return sum(any(peak[f"Tch_{f}{part}"] > CONTACT_FORCE_N for part in ("tip", "middle", "proximal"))
+               for f in FINGERS)
+
+
+def wrist_travel(states: np.ndarray, lay: StateLayout) -> float:
+    """The farthest either wrist joint moves from its start over one trial's (T+1, dx) states, rad."""
+    q = np.asarray(states, float)[:, lay.slice("q")][:, [layout.JOINT_NAMES.index(j) for j in layout.WRIST_JOINTS]]
+    return float(np.max(np.abs(q - q[0])))
+
+
 def rotation_start_pose(variant: str) -> str:
     """The named hand pose a rotation variant starts from (and holds as its q*)."""
     check_variant("rotation", variant, VARIANTS)

@@ -86,7 +86,9 @@ def _test(job: dict) -> dict:
     task = make_task(job["task"], job["variant"], **job["options"])
     policy = load_policy(Path(job["policy"]))
     source = InProcessSampleSource(task.sim, task.layout)
-    trials = [EpisodeRequest(noise_seed=0, noise_scale=0.0, init_seed=seeds.study_test_trial(i),
+    # Trial i of training seed s starts from the same state for both controllers (paired).
+    first = job.get("first_trial", 0)
+    trials = [EpisodeRequest(noise_seed=0, noise_scale=0.0, init_seed=seeds.study_test_trial(first + i),
                              init_noise_fraction=job["level"]) for i in range(job["trials"])]
     try:
         samples = source.collect(policy, [EpisodeRequest(noise_seed=0, noise_scale=0.0)] + trials)
@@ -95,37 +97,69 @@ def _test(job: dict) -> dict:
     lay = task.layout
     states = np.stack([s.states for s in samples])
     figures = task.figures(states[1:])
-    return {"label": job["label"], "level": job["level"], "dropped": int(figures["dropped"]),
-            "success_rate": figures["success_rate"],
+    drops = [bool(task.figures(x[None])["dropped"]) for x in states[1:]]
+    return {"label": job["label"], "level": job["level"], "seed": job.get("seed", 0),
+            "dropped": int(figures["dropped"]), "drops": drops, "success_rate": figures["success_rate"],
             "reference_yaw_deg": geometry.unwrapped_yaw_deg(states[0][:, lay.slice("obj_rot")]).tolist(),
             "yaw_deg": [geometry.unwrapped_yaw_deg(x[:, lay.slice("obj_rot")]).tolist() for x in states[1:]]}
 
 
+WITH, WITHOUT = "with delayed robustification", "without (same initial state)"
+"""The two trainings of the robustness study."""
+
+
+def exact_paired_test(only_with: int, only_without: int) -> float:
+    """One-sided exact McNemar test: the probability, if both trainings drop alike, of `only_without`
+    or more of the `only_with + only_without` discordant pairs going against "without"."""
+    from scipy.stats import binomtest
+
+    n = only_with + only_without
+    return 1.0 if n == 0 else float(binomtest(only_without, n, 0.5, alternative="greater").pvalue)
+
+
 def robustness_study(task: str, variant: str | None, levels: list[float], trials: int, iterations: int,
                      samples: int, seed: int, out: Path, config: LearnerConfig, train_noise: float,
-                     robustify_from: int, options: dict | None = None) -> dict:
-    """Train with and without delayed robustification, test both; write ``robustness.png`` and ``summary.json``."""
+                     robustify_from: int, options: dict | None = None, seeds_: list[int] | None = None) -> dict:
+    """Train with and without delayed robustification for each training seed (`seeds_`, default
+    [seed]), test both at every level on the same initial states; write ``robustness.png``,
+    ``trials.json`` and ``summary.json`` (pooled drops per level and an exact paired test)."""
+    training_seeds = list(seeds_ or [seed])
     robust = replace(config, init_policy=replace(config.init_policy, initial_state_noise=train_noise,
                                                  robustify_from_iteration=robustify_from))
     plain = replace(config, init_policy=replace(config.init_policy, initial_state_noise=0.0))
-    base = dict(task=task, variant=variant, options=options or {}, iterations=iterations, samples=samples,
-                seed=seed, sigma=2.0)
-    runs = {"with delayed robustification": dict(base, out=str(out / "robustified"), config=robust),
-            "without (same initial state)": dict(base, out=str(out / "plain"), config=plain)}
-    with process_pool(worker_count(2)) as pool:
+    base = dict(task=task, variant=variant, options=options or {}, iterations=iterations, samples=samples, sigma=2.0)
+    runs = {(label, s): dict(base, seed=s, config=cfg,
+                             out=str(out / (name if len(training_seeds) == 1 else f"{name}_seed{s}")))
+            for label, name, cfg in ((WITH, "robustified", robust), (WITHOUT, "plain", plain))
+            for s in training_seeds}
+    with process_pool(worker_count(len(runs))) as pool:
         list(pool.map(learn_job, runs.values()))
-        tests = [dict(task=task, variant=variant, options=options or {}, label=label, level=level, trials=trials,
-                      policy=str(Path(job["out"]) / "policy.npz")) for label, job in runs.items() for level in levels]
+        tests = [dict(task=task, variant=variant, options=options or {}, label=label, seed=s, level=level,
+                      trials=trials, first_trial=k * trials, policy=str(Path(job["out"]) / "policy.npz"))
+                 for (label, s), job in runs.items() for level in levels for k in [training_seeds.index(s)]]
         results = list(pool.map(_test, tests))
     summary = {"task": task, "variant": variant, "train_noise": train_noise, "robustify_from": robustify_from,
-               "trials": trials}
-    summary["drops"] = {label: {f"{r['level']:g}": r["dropped"] for r in results if r["label"] == label}
-                        for label in runs}
-    summary["success_rate"] = {label: {f"{r['level']:g}": r["success_rate"] for r in results
-                                       if r["label"] == label} for label in runs}
+               "trials": trials, "seeds": training_seeds, "trials_per_level": trials * len(training_seeds)}
+    pooled = {label: {f"{lv:g}": sum(r["dropped"] for r in results if (r["label"], r["level"]) == (label, lv))
+                      for lv in levels} for label in (WITH, WITHOUT)}
+    summary["drops"] = pooled
+    summary["drops_with"], summary["drops_without"] = pooled[WITH], pooled[WITHOUT]
+    summary["success_rate"] = {label: {f"{lv:g}": float(np.mean([r["success_rate"] for r in results
+                                                                 if (r["label"], r["level"]) == (label, lv)]))
+                                       for lv in levels} for label in (WITH, WITHOUT)}
+    tests_by_level = {}
+    for lv in levels:
+        pairs = [(a, b) for s in training_seeds
+                 for a, b in zip(*(next(r["drops"] for r in results if (r["label"], r["seed"], r["level"]) == (label, s, lv))
+                                   for label in (WITH, WITHOUT)))]
+        only_with, only_without = sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
+        tests_by_level[f"{lv:g}"] = {"test": "exact McNemar, one-sided (fewer drops with)", "pairs": len(pairs),
+                                     "only_with": only_with, "only_without": only_without,
+                                     "p_value": exact_paired_test(only_with, only_without)}
+    summary["paired_tests"] = tests_by_level
     atomic_write_json(out / "summary.json", summary)
     atomic_write_json(out / "trials.json", results)
-    _plot_robustness(results, list(runs), levels, out / "robustness.png")
+    _plot_robustness(results, [WITH, WITHOUT], levels, out / "robustness.png")
     return summary
 
 
@@ -146,8 +180,9 @@ def _plot_robustness(results: list[dict], labels: list[str], levels: list[float]
         # A dropped tube rolls on the floor; keep the axes on the in-hand range.
         ref = np.asarray(r["reference_yaw_deg"])
         ax.set_ylim(ref.min() - 90.0, ref.max() + 90.0)
-        ax.set_title(f"{r['label']}\n{r['level']:.0%} noise: {r['dropped']}/{len(r['yaw_deg'])} dropped",
-                     fontsize=8)
+        cell = [x for x in results if (x["label"], x["level"]) == (r["label"], r["level"])]
+        dropped, total = sum(x["dropped"] for x in cell), sum(len(x["yaw_deg"]) for x in cell)
+        ax.set_title(f"{r['label']}\n{r['level']:.0%} noise: {dropped}/{total} dropped", fontsize=8)
         ax.set_xlabel("time (s)")
     for ax in axes[:, 0]:
         ax.set_ylabel("tube orientation about vertical (deg)")
@@ -177,6 +212,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     rob.add_argument("--train-noise", type=float, default=0.025,
                      help="initial-state noise of delayed robustification (paper: about 2.5 %%)")
     rob.add_argument("--robustify-from", type=int, default=10)
+    rob.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
+                     help="training seeds; each trains both controllers, tested on its own trials")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -192,7 +229,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"figure: {args.out / 'noise_smoothing.png'}")
     else:
         summary = robustness_study(levels=args.levels, trials=args.trials, train_noise=args.train_noise,
-                                   robustify_from=args.robustify_from, **common)
-        print(json.dumps(summary["drops"]))
+                                   robustify_from=args.robustify_from, seeds_=args.seeds, **common)
+        print(json.dumps({"drops_with": summary["drops_with"], "drops_without": summary["drops_without"],
+                          "trials_per_level": summary["trials_per_level"],
+                          "p_values": {k: round(v["p_value"], 4) for k, v in summary["paired_tests"].items()}}))
         print(f"figure: {args.out / 'robustness.png'}")
     return 0

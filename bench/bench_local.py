@@ -10,9 +10,9 @@ learned from it (10 iterations of 5 samples over the cell), each in the conditio
 It also prints how the dynamics fits behaved over all updates: `model_spread` of the fit used,
 that of the fit with the prior at full weight, and how often an update started from an earlier,
 better iterate. `--kl-step` replaces the study's KL budget per step and `--variance` the first
-controller's exploration variance (`kl_step`, `local_variance`); the figures then go to
-results/bench_local_klK.txt, bench_local_varV.txt or bench_local_klK_varV.txt, beside the
-default study's results/bench_local.txt.
+controller's exploration variance (`kl_step`, `local_variance`). The figures go to
+results/bench_local.txt, named further by the one `--init` measured and the settings replaced
+(results/bench_local_commands_kl1_var0.001.txt).
 """
 
 from __future__ import annotations
@@ -109,9 +109,11 @@ def changed_settings(args) -> dict:
 
 
 def results_name(args) -> str:
-    """bench_local, with _klK and _varV for the settings replaced."""
-    return "bench_local" + "".join(f"_{short}{v:g}" for short, v in (("kl", args.kl_step), ("var", args.variance))
-                                   if v is not None)
+    """bench_local, with _INIT when one initialization is measured, and _klK and _varV for the
+    settings replaced."""
+    inits = "".join(f"_{init}" for init in args.init) if len(args.init) == 1 else ""
+    return "bench_local" + inits + "".join(f"_{short}{v:g}" for short, v in (("kl", args.kl_step),
+                                                                              ("var", args.variance)) if v is not None)
 
 
 if __name__ == "__main__":

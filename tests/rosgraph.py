@@ -14,7 +14,6 @@ import random
 import signal
 import sys
 import tempfile
-import threading
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -110,6 +109,8 @@ class TestNode:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
+        from adroit_msgs_py.node_main import BackgroundSpinner
+
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
@@ -117,16 +118,7 @@ class TestNode:
         # thread), and rclpy's multi-threaded executor adds up to ~100 ms per message here.
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        from rclpy.executors import ExternalShutdownException
-
-        try:
-            self.executor.spin()
-        except ExternalShutdownException:
-            pass
+        self._spinner = BackgroundSpinner(self.executor).start()
 
     def collect(self, msg_type, topic: str, qos) -> list:
         """Subscribe to `topic`; returns the list that received messages are appended to."""
@@ -145,10 +137,9 @@ class TestNode:
     def close(self) -> None:
         import rclpy
 
-        self.executor.shutdown()
+        self._spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(5)
 
 
 def wait_for(predicate: Callable[[], bool], timeout: float = 20.0, period: float = 0.01) -> bool:

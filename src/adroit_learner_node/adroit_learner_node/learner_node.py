@@ -18,7 +18,6 @@ Enter is pressed).
 from __future__ import annotations
 
 import sys
-import threading
 import time
 
 import rclpy
@@ -33,7 +32,12 @@ from adroit_learner_node.run import LearningRun, RunSettings, check_run_dir, lea
 from adroit_learner_node.sample_source import PlacementGate, RosSampleSource
 from adroit_learner_node.tasks import make_task, pickup
 from adroit_msgs_py import names, qos
-from adroit_msgs_py.node_main import StopSignals, dump_stacks_on_sigusr1
+from adroit_msgs_py.node_main import (
+    BackgroundSpinner,
+    StopSignals,
+    dump_stacks_on_sigusr1,
+    stopped_by_signal_is_success,
+)
 
 _S, _I, _B = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_BOOL
 _D = ParameterType.PARAMETER_DOUBLE
@@ -172,6 +176,7 @@ class LearnerNode(Node):
         self._diag.publish(msg)
 
 
+@stopped_by_signal_is_success
 def main(args=None) -> int:
     dump_stacks_on_sigusr1()
     stops = StopSignals()
@@ -179,8 +184,7 @@ def main(args=None) -> int:
     node = LearnerNode()
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
-    spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
-    spinner.start()
+    spinner = BackgroundSpinner(executor).start()
     code, run = 0, None
     try:
         run = node.build_run()
@@ -199,19 +203,11 @@ def main(args=None) -> int:
         stops.cleaning_up()
         if run is not None:
             run.source.close()
-        executor.shutdown()
-        spinner.join(5)
+        spinner.stop()
         node.destroy_node()
         rclpy.try_shutdown()
         stops.finished()
     return code
-
-
-def _spin(executor) -> None:
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ import faulthandler
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable
 
 import rclpy
@@ -35,6 +36,42 @@ from rclpy.node import Node
 
 EXIT_REFUSED = 2
 """Exit status of a node that refused its start-up configuration."""
+
+
+class BackgroundSpinner:
+    """Spins an executor on a thread of its own until `stop`, then shuts the executor down.
+
+    rclpy's (Jazzy) `Executor.shutdown` destroys the guard condition that a thread blocked in
+    `spin()` is waiting on, without waiting for that thread: a use after free that crashed a
+    stopping process now and then (SIGSEGV in `wait_for_ready_callbacks`). This thread spins in
+    short `spin_once` calls and is joined before the executor is shut down.
+    """
+
+    PERIOD_S = 0.1
+    """Longest `spin_once` wait, s: how long `stop` may wait for the thread."""
+
+    def __init__(self, executor) -> None:
+        self.executor = executor
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name="spinner", daemon=True)
+
+    def start(self) -> BackgroundSpinner:
+        self._thread.start()
+        return self
+
+    def _spin(self) -> None:
+        try:
+            while not self._stop.is_set() and self.executor.context.ok():
+                self.executor.spin_once(timeout_sec=self.PERIOD_S)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+
+    def stop(self) -> None:
+        """Stop spinning, join the thread, then shut the executor down (idempotent)."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        self.executor.shutdown()
 
 
 class ParameterRefused(ValueError):
@@ -87,6 +124,25 @@ def refusal_line(program: str, exc: BaseException) -> str:
     return " ".join(f"{program}: refused to start: {exc}".split())
 
 
+def stopped_by_signal_is_success(main: Callable[..., int]) -> Callable[..., int]:
+    """`main`, returning 0 when a stop signal's KeyboardInterrupt escapes it.
+
+    rclpy's C handler shuts the context down before Python runs `StopSignals`' handler, so the
+    signal can first surface as some call's error ("context is invalid") and then raise
+    KeyboardInterrupt inside the code handling that error, past its `except`; `main`'s `finally`
+    has cleaned up by the time it gets here."""
+
+    def wrapped(*args, **kwargs) -> int:
+        try:
+            return main(*args, **kwargs)
+        except KeyboardInterrupt:
+            return 0
+
+    wrapped.__doc__, wrapped.__name__ = main.__doc__, main.__name__
+    return wrapped
+
+
+@stopped_by_signal_is_success
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              refusals: tuple[type[BaseException], ...] = ()) -> int:
     """Create the node with `factory`, spin it until shutdown, and clean up; returns the exit code."""

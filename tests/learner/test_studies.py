@@ -24,7 +24,7 @@ def test_robustness_study_tests_both_controllers_at_every_level(tmp_path):
 
     summary = robustness_study("rotation", "cw", [0.05, 0.2], trials=2, iterations=2, samples=2, seed=0,
                                out=tmp_path, config=LearnerConfig(), train_noise=0.025, robustify_from=1,
-                               options={"horizon": 6}, seeds_=[0, 1])
+                               options={"horizon": 6}, training_seeds=[0, 1])
     assert set(summary["drops"]) == {WITH, WITHOUT} and summary["trials_per_level"] == 4
     trials = json.loads((tmp_path / "trials.json").read_text())
     assert len(trials) == 8 and all(len(t["yaw_deg"]) == 2 for t in trials)

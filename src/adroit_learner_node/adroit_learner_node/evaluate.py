@@ -145,7 +145,10 @@ _WORKER: dict = {}
 
 
 def evaluation_task(evaluation: Evaluation, policy, demo):
-    """The task the trials run in: its scene, cost and success rule, over the policy's horizon."""
+    """The task the trials run in: its scene, cost and success rule, over the policy's horizon
+    (a pickup's shaping cost from `evaluation.demo` if given, else from the subject's `demo`)."""
+    if evaluation.demo:
+        demo = load_demo(evaluation.demo)
     if evaluation.task == "pickup":
         return make_task("pickup", "demo" if demo is not None else "scratch", demo=demo, horizon=policy.horizon)
     options = {"horizon": policy.horizon}
@@ -157,8 +160,6 @@ def evaluation_task(evaluation: Evaluation, policy, demo):
 def _init_worker(subject: str, evaluation: Evaluation) -> None:
     """Per process: the subject, the task and a driver of its own."""
     policy, demo, _ = load_subject(Path(subject))
-    if evaluation.demo:
-        demo = load_demo(evaluation.demo)
     task = evaluation_task(evaluation, policy, demo)
     _WORKER.update(policy=policy, task=task, evaluation=evaluation,
                    source=InProcessSampleSource(task.sim, task.layout))
@@ -326,16 +327,13 @@ def run(args) -> int:
     if demo is not None and task != "pickup":
         raise ValueError(f"{args.subject}: a demonstration replays in pickup, not {task}")
     evaluation = Evaluation(task, args.variant, args.target, args.demo, args.init_noise, args.rollouts)
-    expected = evaluation_task(evaluation, policy, demo if args.demo is None else load_demo(args.demo))
+    expected = evaluation_task(evaluation, policy, demo)
     if getattr(policy, "K", None) is not None and policy.K.shape[-1] != expected.layout.dim:
         raise ValueError(f"{args.subject}: a policy of {policy.K.shape[-1]} state variables; "
                          f"{expected.title} has {expected.layout.dim}")
     args.out.mkdir(parents=True, exist_ok=True)
     rows = run_trials(args.subject, trials, workers=max(1, args.workers), evaluation=evaluation)
-    if task == "pickup":
-        cost_name = "pickup_demo" if (demo is not None or args.demo) else "pickup_scratch"
-    else:
-        cost_name = f"{task}_{expected.variant}"
+    cost_name = f"{task}_{expected.variant}"  # pickup: pickup_demo (a shaping cost) or pickup_scratch
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
                 if k in ("task", "variant", "target", "headings", "random", "heading_range", "trials", "seed", "demo",
                          "init_noise", "rollouts")}

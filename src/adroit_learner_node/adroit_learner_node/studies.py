@@ -87,8 +87,7 @@ def _test(job: dict) -> dict:
     policy = load_policy(Path(job["policy"]))
     source = InProcessSampleSource(task.sim, task.layout)
     # Trial i of training seed s starts from the same state for both controllers (paired).
-    first = job.get("first_trial", 0)
-    trials = [EpisodeRequest(noise_seed=0, noise_scale=0.0, init_seed=seeds.study_test_trial(first + i),
+    trials = [EpisodeRequest(noise_seed=0, noise_scale=0.0, init_seed=seeds.study_test_trial(job["first_trial"] + i),
                              init_noise_fraction=job["level"]) for i in range(job["trials"])]
     try:
         samples = source.collect(policy, [EpisodeRequest(noise_seed=0, noise_scale=0.0)] + trials)
@@ -98,8 +97,8 @@ def _test(job: dict) -> dict:
     states = np.stack([s.states for s in samples])
     figures = task.figures(states[1:])
     drops = [bool(task.figures(x[None])["dropped"]) for x in states[1:]]
-    return {"label": job["label"], "level": job["level"], "seed": job.get("seed", 0),
-            "dropped": int(figures["dropped"]), "drops": drops, "success_rate": figures["success_rate"],
+    return {"label": job["label"], "level": job["level"], "seed": job["seed"],
+            "dropped": sum(drops), "drops": drops, "success_rate": figures["success_rate"],
             "reference_yaw_deg": geometry.unwrapped_yaw_deg(states[0][:, lay.slice("obj_rot")]).tolist(),
             "yaw_deg": [geometry.unwrapped_yaw_deg(x[:, lay.slice("obj_rot")]).tolist() for x in states[1:]]}
 
@@ -119,11 +118,12 @@ def exact_paired_test(only_with: int, only_without: int) -> float:
 
 def robustness_study(task: str, variant: str | None, levels: list[float], trials: int, iterations: int,
                      samples: int, seed: int, out: Path, config: LearnerConfig, train_noise: float,
-                     robustify_from: int, options: dict | None = None, seeds_: list[int] | None = None) -> dict:
-    """Train with and without delayed robustification for each training seed (`seeds_`, default
+                     robustify_from: int, options: dict | None = None,
+                     training_seeds: list[int] | None = None) -> dict:
+    """Train with and without delayed robustification for each of `training_seeds` (default
     [seed]), test both at every level on the same initial states; write ``robustness.png``,
     ``trials.json`` and ``summary.json`` (pooled drops per level and an exact paired test)."""
-    training_seeds = list(seeds_ or [seed])
+    training_seeds = list(training_seeds or [seed])
     robust = replace(config, init_policy=replace(config.init_policy, initial_state_noise=train_noise,
                                                  robustify_from_iteration=robustify_from))
     plain = replace(config, init_policy=replace(config.init_policy, initial_state_noise=0.0))
@@ -140,18 +140,19 @@ def robustness_study(task: str, variant: str | None, levels: list[float], trials
         results = list(pool.map(_test, tests))
     summary = {"task": task, "variant": variant, "train_noise": train_noise, "robustify_from": robustify_from,
                "trials": trials, "seeds": training_seeds, "trials_per_level": trials * len(training_seeds)}
-    pooled = {label: {f"{lv:g}": sum(r["dropped"] for r in results if (r["label"], r["level"]) == (label, lv))
-                      for lv in levels} for label in (WITH, WITHOUT)}
+    tested = {(r["label"], r["seed"], r["level"]): r for r in results}
+    pooled = {label: {f"{lv:g}": sum(tested[label, s, lv]["dropped"] for s in training_seeds) for lv in levels}
+              for label in (WITH, WITHOUT)}
     summary["drops"] = pooled
     summary["drops_with"], summary["drops_without"] = pooled[WITH], pooled[WITHOUT]
-    summary["success_rate"] = {label: {f"{lv:g}": float(np.mean([r["success_rate"] for r in results
-                                                                 if (r["label"], r["level"]) == (label, lv)]))
-                                       for lv in levels} for label in (WITH, WITHOUT)}
+    summary["success_rate"] = {label: {f"{lv:g}": float(np.mean([tested[label, s, lv]["success_rate"]
+                                                                 for s in training_seeds])) for lv in levels}
+                               for label in (WITH, WITHOUT)}
     tests_by_level = {}
     for lv in levels:
-        pairs = [(a, b) for s in training_seeds
-                 for a, b in zip(*(next(r["drops"] for r in results if (r["label"], r["seed"], r["level"]) == (label, s, lv))
-                                   for label in (WITH, WITHOUT)))]
+        # Trial i of a seed started from the same state under both trainings: a pair.
+        pairs = [pair for s in training_seeds
+                 for pair in zip(tested[WITH, s, lv]["drops"], tested[WITHOUT, s, lv]["drops"])]
         only_with, only_without = sum(a and not b for a, b in pairs), sum(b and not a for a, b in pairs)
         tests_by_level[f"{lv:g}"] = {"test": "exact McNemar, one-sided (fewer drops with)", "pairs": len(pairs),
                                      "only_with": only_with, "only_without": only_without,
@@ -229,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"figure: {args.out / 'noise_smoothing.png'}")
     else:
         summary = robustness_study(levels=args.levels, trials=args.trials, train_noise=args.train_noise,
-                                   robustify_from=args.robustify_from, seeds_=args.seeds, **common)
+                                   robustify_from=args.robustify_from, training_seeds=args.seeds, **common)
         print(json.dumps({"drops_with": summary["drops_with"], "drops_without": summary["drops_without"],
                           "trials_per_level": summary["trials_per_level"],
                           "p_values": {k: round(v["p_value"], 4) for k, v in summary["paired_tests"].items()}}))

@@ -23,6 +23,7 @@ node is being created.
 from __future__ import annotations
 
 import faulthandler
+import functools
 import os
 import signal
 import sys
@@ -132,13 +133,13 @@ def stopped_by_signal_is_success(main: Callable[..., int]) -> Callable[..., int]
     KeyboardInterrupt inside the code handling that error, past its `except`; `main`'s `finally`
     has cleaned up by the time it gets here."""
 
+    @functools.wraps(main)
     def wrapped(*args, **kwargs) -> int:
         try:
             return main(*args, **kwargs)
         except KeyboardInterrupt:
             return 0
 
-    wrapped.__doc__, wrapped.__name__ = main.__doc__, main.__name__
     return wrapped
 
 

@@ -67,6 +67,7 @@ def test_rotation_evaluation_reports_the_tasks_figures_touch_and_no_drop_for_a_s
     assert evaluate(str(path), "--task", "rotation", "--variant", "ccw", "--trials", str(M),
                     "--out", str(tmp_path / "eval"), "--rollouts") == 0
     summary = json.loads((tmp_path / "eval" / "summary.json").read_text())
+    assert summary["arguments"]["object"] is None  # the default object, the tube
     # A still hand leaves the tube where it lies: 45 deg from the target, held, not dropped.
     assert (summary["task"], summary["variant"], summary["trials"]) == ("rotation", "ccw", M)
     assert summary["success_rate"] == 0.0 and summary["drop_rate"] == 0.0
@@ -76,12 +77,19 @@ def test_rotation_evaluation_reports_the_tasks_figures_touch_and_no_drop_for_a_s
     assert np.all(np.isfinite(roll["touch"])) and roll["touch"].max() > 0  # the tube rests on the hand
     figures = make_task("rotation", "ccw", horizon=T).figures(roll["states"])
     assert figures["final_object_angle_error_deg"] == pytest.approx(summary["mean_final_object_angle_error_deg"])
+    # Another object: the same figures of a still hand, and the object named in the summary.
+    assert evaluate(str(path), "--task", "rotation", "--variant", "ccw", "--object", "rod", "--trials", "1",
+                    "--out", str(tmp_path / "rod")) == 0
+    rod = json.loads((tmp_path / "rod" / "summary.json").read_text())
+    assert rod["arguments"]["object"] == "rod" and rod["drop_rate"] == 0.0
+    assert rod["mean_final_object_angle_error_deg"] == pytest.approx(45.0, abs=8.0)
 
 
 @pytest.mark.parametrize("argv, named", [
     (["--task", "rotation", "--headings", "0"], "--headings"),
     (["--task", "rotation", "--variant", "sideways"], "--variant"),
     (["--task", "rotation", "--target", "curl"], "--target"),
+    (["--task", "positioning", "--object", "rod"], "--object"),
     (["--task", "pickup"], "pickup"),
     ([], "--task"),
     (["--task", "positioning", "--trials", "0"], "--trials"),

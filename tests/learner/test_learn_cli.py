@@ -105,7 +105,8 @@ def test_learn_attaches_to_a_running_graph(tmp_path, domain_id, launch):
 
 
 @pytest.mark.parametrize("option, value", [("--iterations", "0"), ("--samples", "0"), ("--workers", "0"),
-                                           ("--heading-spread", "-1"), ("--heading-spread", "nan"), ("--seed", "-1")])
+                                           ("--heading-spread", "-1"), ("--heading-spread", "nan"), ("--seed", "-1"),
+                                           ("--object", "rod")])
 def test_a_bad_learning_setting_is_refused_by_name_before_any_node_starts(tmp_path, capsys, option, value):
     from adroit_learner_node.cli import main
 
@@ -114,6 +115,22 @@ def test_a_bad_learning_setting_is_refused_by_name_before_any_node_starts(tmp_pa
     err = capsys.readouterr().err
     assert option in err and value in err, err
     assert not out.exists()
+
+
+def test_learn_rotation_object_reaches_the_sim_and_the_learner_nodes_parameters(tmp_path):
+    """`--object` sets the task's sim settings (the sim node's read-only ``object``) and the learner
+    node's ``object``, from which the node builds the same task."""
+    import argparse
+
+    from adroit_learner_node.learn import add_arguments, learner_params, resolve_task, sim_node_parameters
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    args = parser.parse_args(["rotation", "--variant", "cw-no-wrist", "--object", "bar"])
+    task = resolve_task(args)
+    assert sim_node_parameters(task.sim)["object"] == "bar"
+    assert learner_params(args, task, tmp_path, ["/adroit"])["object"] == "bar"
+    assert task.sim.driver_config().scene.object.shape == "box"
 
 
 @pytest.mark.parametrize("command", ["learn", "demo", "evaluate", "study", "generalize", "practice", "stats",

@@ -11,7 +11,7 @@ from adroit_learner_node.run import LearningRun, RunSettings, close_valves
 from adroit_learner_node.sample_source import EpisodeRequest, RosSampleSource
 from adroit_learner_node.tasks import make_task
 from adroit_learner_node.tasks.positioning import positioning
-from adroit_learner_node.tasks.rotation import ROTATION_ANGLE_RAD, rotation
+from adroit_learner_node.tasks.rotation import ROTATION_ANGLE_RAD, hand_axes, rotation
 from adroit_msgs_py.payloads import LinearGaussianPolicy
 from adroit_policy_node.policy_files import load_policy
 from rosgraph import wait_for
@@ -134,10 +134,11 @@ def test_rotation_figures_count_success_drops_and_angle():
     lay = task.layout
     states = np.zeros((3, 5, lay.dim))
     states[:, :, lay.slice("obj_pos")] = [0.0, 0.0, 0.5]
-    target = ROTATION_ANGLE_RAD
-    states[0, -1, lay.slice("obj_rot")] = [0.0, 0.0, target]                   # on target
-    states[1, -1, lay.slice("obj_rot")] = [0.0, 0.0, target - np.radians(30)]  # 30 deg short
-    states[2, -1, lay.slice("obj_rot")] = [0.0, 0.0, target]
+    vertical = hand_axes()[0]  # the palm's normal: the turn's axis
+    target = ROTATION_ANGLE_RAD * vertical
+    states[0, -1, lay.slice("obj_rot")] = target                                            # on target
+    states[1, -1, lay.slice("obj_rot")] = (ROTATION_ANGLE_RAD - np.radians(30)) * vertical  # 30 deg short
+    states[2, -1, lay.slice("obj_rot")] = target
     states[2, -1, lay.slice("obj_pos")] = [0.0, 0.0, 0.3]              # on target but dropped
     fig = task.figures(states)
     assert fig["success_rate"] == pytest.approx(1 / 3)
@@ -157,8 +158,12 @@ def test_closed_valves_hold_the_wrist():
 
 
 @pytest.mark.graph
-def test_ros_and_in_process_sources_give_identical_samples(launch, ros_node, short_task):
-    """Parity: the same policy and seeds through the lockstep graph and in process."""
+@pytest.mark.parametrize("task_name", ["positioning", "rotation"])
+def test_ros_and_in_process_sources_give_identical_samples(launch, ros_node, short_task, task_name):
+    """Parity: the same policy and seeds through the lockstep graph and in process, without and
+    with an object (whose pose reaches the controller through motion capture)."""
+    if task_name == "rotation":
+        short_task = rotation("cw-no-wrist", horizon=8)
     ns = names.DEFAULT_NAMESPACE
     launch("adroit_sim_node", "sim", params=sim_node_parameters(short_task.sim))
     launch("adroit_policy_node", "policy", params={names.PARAM_TIMING: names.TIMING_LOCKSTEP,

@@ -1,4 +1,4 @@
-"""The rotation task's own settings: its shipped learner configuration, start pose and cost."""
+"""The rotation task's own settings: its shipped learner configuration, start pose, targets, objects and cost."""
 
 import numpy as np
 import pytest
@@ -7,8 +7,10 @@ from adroit_learner_node.algorithm.config import LearnerConfig
 from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.sample_source import EpisodeRequest
 from adroit_learner_node.tasks import make_task, task_config
-from adroit_learner_node.tasks.rotation import ROTATION_ANGLE_RAD, VARIANTS as ROTATION_VARIANTS, rotation_start_pose
-from adroit_sim_node.scenes import hand_pose
+from adroit_learner_node.tasks.rotation import (ROTATION_ANGLE_RAD, ROTATION_START_POSE, VARIANTS as ROTATION_VARIANTS,
+                                                hand_axes, rotation_targets)
+from adroit_msgs_py import geometry
+from adroit_sim_node.scenes import OBJECTS, hand_pose
 from adroit_learner_node.algorithm.iteration import TrajectoryLearner
 
 
@@ -19,21 +21,42 @@ def test_rotation_loads_its_shipped_configuration_and_other_tasks_the_defaults()
     assert task_config("positioning") == LearnerConfig()
 
 
-def test_one_way_rotations_start_with_the_wrist_deviated_against_the_turn_and_hold_that_pose():
+def test_every_variant_starts_in_the_hook_and_holds_that_pose_on_any_object():
     from adroit_sim_node.scenes import HAND_POSES
 
-    wrj1 = {v: HAND_POSES[rotation_start_pose(v)]["WRJ1"] for v in ROTATION_VARIANTS}
-    assert wrj1["cw"] == wrj1["cw-ccw"] < wrj1["cw-no-wrist"] < wrj1["ccw"]  # ulnar for clockwise first
-    for variant in ("cw", "ccw", "cw-ccw"):
-        task = make_task("rotation", variant)
-        assert task.sim.hand_pose == rotation_start_pose(variant)
-        q_star = hand_pose(**HAND_POSES[rotation_start_pose(variant)])
-        x = np.zeros((task.horizon + 1, task.layout.dim))
-        x[:, task.layout.slice("q")] = q_star
-        u = np.zeros((1, task.horizon, 40))
-        assert np.all(task.cost.term_totals(x[None], u)["joint"] == 0.0)  # q* is the start pose
-        x[:, task.layout.slice("q")] = hand_pose(**HAND_POSES["cup"])
-        assert np.all(task.cost.term_totals(x[None], u)["joint"] > 0.0)
+    for variant in ROTATION_VARIANTS:
+        for obj in OBJECTS:
+            task = make_task("rotation", variant, object=obj)
+            assert task.sim.hand_pose == ROTATION_START_POSE == "hook" and task.sim.object == obj
+            q_star = hand_pose(**HAND_POSES[ROTATION_START_POSE])
+            x = np.zeros((task.horizon + 1, task.layout.dim))
+            x[:, task.layout.slice("q")] = q_star
+            u = np.zeros((1, task.horizon, 40))
+            assert np.all(task.cost.term_totals(x[None], u)["joint"] == 0.0)  # q* is the start pose
+            x[:, task.layout.slice("q")] = hand_pose(**HAND_POSES["cup"])
+            assert np.all(task.cost.term_totals(x[None], u)["joint"] > 0.0)
+    with pytest.raises(ValueError, match="object"):
+        make_task("rotation", "cw", object="teapot")
+
+
+def test_targets_turn_the_start_by_the_angle_about_the_hands_axes_clockwise_negative():
+    vertical, horizontal = hand_axes()
+    assert vertical @ horizontal == pytest.approx(0.0, abs=1e-12)
+    assert vertical[2] > 0.7  # out of the palm, upwards: 40 degrees from the world's vertical
+    start = np.array([1.0, 0.0, 0.0])  # the object at heading 0 lies along world x
+    for variant in ROTATION_VARIANTS:
+        targets = rotation_targets(variant, 10)
+        axis = geometry.tube_axis(targets[-1])
+        turn = np.degrees(np.arccos(axis @ start))
+        if variant == "cw-ccw":
+            assert np.allclose(targets[-1], 0.0) and turn == pytest.approx(0.0, abs=1e-6)
+            axis = geometry.tube_axis(targets[5])
+            turn = np.degrees(np.arccos(axis @ start))
+        assert turn == pytest.approx(np.degrees(ROTATION_ANGLE_RAD)), variant
+        about = horizontal if variant.startswith("horizontal") else vertical
+        sense = np.cross(start, axis) @ about  # > 0: anticlockwise seen from the axis's tip
+        clockwise_first = variant.split("-")[0] == "cw" or variant == "horizontal-cw"
+        assert (sense < 0) == clockwise_first, variant
 
 
 def test_rotations_about_the_vertical_hold_the_wrist_flexion_closed_and_the_policy_obeys():

@@ -14,14 +14,15 @@ from adroit_sim_node.mocap import NoiseConfig
 from adroit_sim_node.mujoco_driver import MujocoDriver
 from adroit_sim_node.pneumatics import PNEUMATICS_CHAMBER, PNEUMATICS_MODELS, PneumaticsConfig
 
-SCENE_CASES = [(scenes.POSITIONING, scenes.GRAVITY_AGAINST), (scenes.POSITIONING, scenes.GRAVITY_ASSISTED),
-               (scenes.ROTATION, scenes.GRAVITY_AGAINST), (scenes.PICKUP, scenes.GRAVITY_AGAINST)]
+SCENE_CASES = [(scenes.POSITIONING, scenes.GRAVITY_AGAINST, scenes.DEFAULT_OBJECT),
+               (scenes.POSITIONING, scenes.GRAVITY_ASSISTED, scenes.DEFAULT_OBJECT)] + [
+    (scene, scenes.GRAVITY_AGAINST, obj) for scene in (scenes.ROTATION, scenes.PICKUP) for obj in scenes.OBJECTS]
 
 
-@pytest.mark.parametrize("scene,gravity", SCENE_CASES)
-def test_scene_steps_2s_under_random_valves_without_warning(scene, gravity):
+@pytest.mark.parametrize("scene,gravity,obj", SCENE_CASES)
+def test_scene_steps_2s_under_random_valves_without_warning(scene, gravity, obj):
     driver = MujocoDriver()
-    driver.configure(DriverConfig(scene=scenes.scene_config(scene, gravity)))
+    driver.configure(DriverConfig(scene=scenes.scene_config(scene, gravity, obj)))
     driver.activate()
     rng = np.random.default_rng(1)
     for _ in range(40):  # 40 control periods of 50 ms
@@ -30,6 +31,22 @@ def test_scene_steps_2s_under_random_valves_without_warning(scene, gravity):
     assert [w.number for w in driver.data.warning] == [0] * len(driver.data.warning)
     reading = driver.read()
     assert np.isfinite(reading.q).all() and reading.has_object == (scene != scenes.POSITIONING)
+    if reading.has_object:  # a marker at each end of this object
+        spec = scenes.OBJECTS[obj]
+        assert np.linalg.norm(reading.markers[0] - reading.markers[1]) == pytest.approx(spec.length_m, abs=1e-3)
+        assert driver.hand.model.body(model.TUBE_BODY).mass[0] == pytest.approx(spec.mass_kg)
+
+
+def test_the_objects_differ_as_table_2s_do_and_the_positioning_scene_takes_none():
+    tube = scenes.OBJECTS[scenes.DEFAULT_OBJECT]
+    assert list(scenes.OBJECTS)[0] == scenes.DEFAULT_OBJECT == "tube" and len(scenes.OBJECTS) == 4
+    rod, thick, bar = (scenes.OBJECTS[n] for n in ("rod", "thick-cylinder", "bar"))
+    assert rod.length_m < tube.length_m and rod.mass_kg < tube.mass_kg
+    assert thick.half_width_m > tube.half_width_m and bar.shape == scenes.BOX
+    with pytest.raises(ValueError, match="object: expected one of"):
+        scenes.scene_config(scenes.ROTATION, object_name="teapot")
+    with pytest.raises(ValueError, match="has no object"):
+        scenes.scene_config(scenes.POSITIONING, object_name="rod")
 
 
 @pytest.mark.parametrize("law", PNEUMATICS_MODELS)

@@ -16,8 +16,12 @@ FINGER_FLEXION = [f"{f}J2" for f in ("FF", "MF", "RF", "LF")]  # knuckle flexion
 
 
 def make(scene=scenes.POSITIONING, gravity=scenes.GRAVITY_AGAINST):
+    return make_with(scenes.scene_config(scene, gravity))
+
+
+def make_with(scene: scenes.SceneConfig):
     driver = MujocoDriver()
-    driver.configure(DriverConfig(scene=scenes.scene_config(scene, gravity), noise=NoiseConfig.zero()))
+    driver.configure(DriverConfig(scene=scene, noise=NoiseConfig.zero()))
     driver.activate()
     return driver
 
@@ -99,20 +103,22 @@ def mujoco_axis(quat):
     return mat.reshape(3, 3)[:, 0]
 
 
-@pytest.mark.parametrize("pose", ["cup", "cup-ulnar", "cup-radial"])
-def test_the_tube_rests_in_the_cupped_hand_with_closed_valves(pose):
-    """Rotation's reset leaves the (heavy) tube at rest on the palm: closed valves keep it there 2 s."""
-    driver = make(scenes.ROTATION)
-    driver.reset(scenes.InitialState(hand_pose=pose))
+@pytest.mark.parametrize("obj", list(scenes.OBJECTS))
+def test_every_object_rests_across_the_fingers_with_closed_valves(obj):
+    """Rotation's reset leaves the object at rest in the fingers' hook: closed valves keep it
+    there for 2 s (within 2 cm and 10 degrees: the hand settles under its load), with no warning."""
+    driver = make_with(scenes.scene_config(scenes.ROTATION, object_name=obj))
+    driver.reset(scenes.InitialState())
     pos0, quat0 = tube_pose(driver)
     assert pos0[2] > scenes.TABLE_HEIGHT_M + 0.2  # on the hand, well above the floor
     driver.write(np.zeros(40))
     driver.step(1000)
     pos, quat = tube_pose(driver)
-    assert np.linalg.norm(pos - pos0) < 0.01
+    assert np.linalg.norm(pos - pos0) < 0.02
     # its axis keeps its direction (a slow roll about the axis is invisible to mocap)
     axis0, axis = (mujoco_axis(q) for q in (quat0, quat))
-    assert np.degrees(np.arccos(min(1.0, float(axis @ axis0)))) < 3.0
+    assert np.degrees(np.arccos(min(1.0, float(axis @ axis0)))) < 10.0
+    assert not driver.data.warning.number.any()
 
 
 def tube_yaw_deg(driver) -> float:
@@ -120,27 +126,34 @@ def tube_yaw_deg(driver) -> float:
     return float(np.degrees(np.arctan2(axis[1], axis[0])))
 
 
-@pytest.mark.parametrize("pose, sign", [("cup-ulnar", -1.0), ("cup-radial", 1.0)])
-def test_the_deviated_wrist_turns_the_tube_far_in_its_direction(pose, sign):
-    """From the ulnar (radial) cup, driving WRJ1 across its range turns the tube clockwise
-    (anticlockwise) by more than 25 degrees, and keeps it in the hand: the reach the rotation
-    task's one-way variants start from (from the middle it is about 20)."""
-    from adroit_msgs_py.layout import ACTUATED_JOINTS, PAIR_FIRST_INDEX, PAIR_SECOND_INDEX
+def test_the_fingers_alone_turn_the_tube_by_tens_of_degrees():
+    """With the wrist locked in the model, the joint servo (equation 2) taking the fingers and thumb
+    to a posture over 1.5 s turns the tube about the vertical by more than 45 degrees (67 measured),
+    keeps it in the hand, and touches it with several fingers."""
+    from adroit_msgs_py.layout import TOUCH_SITE_NAMES, WRIST_JOINTS
+    from adroit_sim_node.joint_servo import JointServo
+    from adroit_sim_node.model import tendon_jacobian
+    from adroit_sim_node.settings import SimSettings, open_driver
 
-    driver = make(scenes.ROTATION)
-    driver.reset(scenes.InitialState(hand_pose=pose))
-    wrj1 = ACTUATED_JOINTS.index("WRJ1")
-    u = np.zeros(40)
-    # The pair's first cylinder turns the tube anticlockwise (found by driving each way).
-    u[PAIR_FIRST_INDEX[wrj1]], u[PAIR_SECOND_INDEX[wrj1]] = 0.3 * sign, -0.3 * sign
-    yaw0 = tube_yaw_deg(driver)
-    driver.write(u)
-    driver.step(500)  # 1 s of opening
-    driver.write(np.zeros(40))
-    driver.step(1500)  # 3 s with the valves closed
-    turned = tube_yaw_deg(driver) - yaw0
-    assert sign * turned > 25.0, turned
+    settings = SimSettings(scene="rotation", locked_joints=",".join(WRIST_JOINTS), noise=NoiseConfig.zero())
+    driver = open_driver(settings)
+    driver.reset(settings.initial_state(draw=0))
+    servo = JointServo(tendon_jacobian(driver.hand.model))
+    reading = driver.read()
+    q0, yaw0, touched = reading.q.copy(), tube_yaw_deg(driver), set()
+    goal = np.array(scenes.FINGERS_TURN_ANTICLOCKWISE)
+    goal[:2] = q0[:2]
+    for tick in range(50):  # 2.5 s at 20 Hz
+        target = q0 + min(tick / 30, 1.0) * (goal - q0)
+        driver.write(servo.command(reading.q, target, reading.qdot))
+        driver.step(25)
+        reading = driver.read()
+        touched |= {TOUCH_SITE_NAMES[i][4:6] for i in np.flatnonzero(reading.touch_n > 0.1)} - {"pa"}
+    turned = (tube_yaw_deg(driver) - yaw0 + 90.0) % 180.0 - 90.0  # a tube's axis has no front
+    assert turned > 45.0, turned
+    assert np.max(np.abs(reading.q[:2] - q0[:2])) < 0.02  # the wrist did not help
     assert tube_pose(driver)[0][2] > scenes.TABLE_HEIGHT_M + 0.2  # still in the hand
+    assert len(touched) >= 2, touched
 
 
 def test_a_dropped_tube_lands_on_the_floor_below_the_rotation_hand():
@@ -170,7 +183,7 @@ def test_a_locked_wrist_holds_its_start_whatever_its_cylinders_do(driver):
     push[[CYLINDER_NAMES.index(c) for c in ("WRJ1l", "WRJ0d")]] = -1.0
     travel = {}
     for locked in ("", ",".join(WRIST_JOINTS)):
-        settings = SimSettings(driver=driver, scene="rotation", hand_pose="cup", locked_joints=locked)
+        settings = SimSettings(driver=driver, scene="rotation", locked_joints=locked)
         hand = open_driver(settings)
         hand.reset(settings.initial_state(draw=0))
         start, most = hand.read().q[wrist], 0.0

@@ -18,7 +18,7 @@ from adroit_sim_node.settings import PARAMETERS, SimSettings, open_driver
 
 
 def test_every_parameter_has_a_field_and_the_defaults_are_the_configs():
-    assert len({p.name for p in PARAMETERS}) == len(PARAMETERS) == 27
+    assert len({p.name for p in PARAMETERS}) == len(PARAMETERS) == 28
     values = SimSettings().ros_parameters()
     assert list(values) == [p.name for p in PARAMETERS]
     assert values[names.PARAM_INITIAL_HEADING] == 0.0 and values[names.PARAM_DRIVER] == "mujoco"
@@ -61,6 +61,8 @@ def test_parameters_map_onto_the_settings_and_back():
     (dict(driver=""), "driver"),
     (dict(locked_joints="WRJ0,elbow"), "locked_joints"),
     (dict(locked_joints="WRJ0,WRJ0"), "locked_joints"),
+    (dict(scene="rotation", object="teapot"), "object"),
+    (dict(object="rod"), "object"),  # the positioning scene has no object
 ])
 def test_a_bad_value_is_refused_naming_its_field(change, field):
     with pytest.raises(ValueError, match=f"^{field}: "):

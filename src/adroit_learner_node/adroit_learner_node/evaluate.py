@@ -1,12 +1,12 @@
 """`adroit evaluate POLICY_OR_DEMO --task TASK ...`: success of a controller in any task.
 
-    adroit evaluate POLICY_OR_DEMO --task TASK [--variant V] [--target NAME] [--trials M] --out DIR
+    adroit evaluate POLICY_OR_DEMO --task TASK [--variant V] [--target NAME] [--object O] [--trials M] --out DIR
                     [--rollouts] [--seed S] [--init-noise F] [--workers W]
                     pickup: (--headings A0:A1:STEP | A,B,C | --random N [--heading-range A0:A1]) [--demo FILE]
 
 POLICY_OR_DEMO is a policy file (``.npz``/``.pt``, e.g. a run's ``policy.npz``)
 or a demonstration recording (``.mcap``, pickup), replayed open-loop. The task's
-variant (and, for positioning, `--target`) sets the scene, the cost and the
+variant (and, for positioning, `--target`; for rotation, `--object`) sets the scene, the cost and the
 success rule (docs/learner.md). Every trial starts from the task's initial state
 with small noise (``--init-noise``, a fraction of each variable's range, as the
 sim's ``initial_state.noise_fraction``), each with its own seed; a pickup trial
@@ -47,6 +47,7 @@ from adroit_learner_node.tasks import TASKS, make_task, pickup
 from adroit_learner_node.tasks.positioning import POSITIONING_TARGETS
 from adroit_msgs_py.layout import N_CYLINDERS, N_TOUCH
 from adroit_policy_node.episode import OBS_TACTILE
+from adroit_sim_node.scenes import OBJECTS
 from adroit_policy_node.policy_files import load_policy
 
 
@@ -66,6 +67,7 @@ class Evaluation:
     Attributes:
         task, variant, target: the task (`tasks.TASKS`), its variant (None: the default) and,
             for positioning, the target pose (None: the default).
+        object: for rotation, the object in the hand (None: the default, `scenes.DEFAULT_OBJECT`).
         demo: for pickup, the demonstration whose shaping cost the trials report.
         init_noise: initial-state noise, a fraction of each variable's range.
         rollouts: whether each trial also returns its states, actions and touch forces.
@@ -77,6 +79,7 @@ class Evaluation:
     demo: Path | None = None
     init_noise: float = 0.01
     rollouts: bool = False
+    object: str | None = None
 
 
 def parse_headings(text: str) -> list[float]:
@@ -154,6 +157,8 @@ def evaluation_task(evaluation: Evaluation, policy, demo):
     options = {"horizon": policy.horizon}
     if evaluation.task == "positioning" and evaluation.target is not None:
         options["target"] = evaluation.target
+    if evaluation.object is not None:
+        options["object"] = evaluation.object
     return make_task(evaluation.task, evaluation.variant, **options)
 
 
@@ -272,6 +277,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", choices=sorted(TASKS), default=None, help="the task (required)")
     parser.add_argument("--scene", choices=["pickup"], default=None, help="the same as --task pickup")
     parser.add_argument("--variant", default=None, help="the task's variant (default: its first)")
+    parser.add_argument("--object", choices=list(OBJECTS), default=None, help="rotation: the object (default tube)")
     parser.add_argument("--target", choices=sorted(POSITIONING_TARGETS), default=None,
                         help="positioning: the target pose (default: curl)")
     which = parser.add_mutually_exclusive_group()
@@ -302,6 +308,8 @@ def checked(args) -> tuple[str, list[Trial]]:
         raise ValueError(f"--variant: {task} has {list(TASKS[task])}, got {args.variant!r}")
     if args.target is not None and task != "positioning":
         raise ValueError(f"--target: only positioning has target poses, not {task}")
+    if args.object is not None and task != "rotation":
+        raise ValueError(f"--object: only rotation takes another object, not {task}")
     if not 0 <= args.seed < 20_000:
         raise ValueError(f"--seed: expected 0 <= seed < 20000, got {args.seed}")
     if args.trials is not None and args.trials < 1:
@@ -326,7 +334,7 @@ def run(args) -> int:
     policy, demo, kind = load_subject(args.subject)  # fail here, not in a worker, on a bad file
     if demo is not None and task != "pickup":
         raise ValueError(f"{args.subject}: a demonstration replays in pickup, not {task}")
-    evaluation = Evaluation(task, args.variant, args.target, args.demo, args.init_noise, args.rollouts)
+    evaluation = Evaluation(task, args.variant, args.target, args.demo, args.init_noise, args.rollouts, args.object)
     expected = evaluation_task(evaluation, policy, demo)
     if getattr(policy, "K", None) is not None and policy.K.shape[-1] != expected.layout.dim:
         raise ValueError(f"{args.subject}: a policy of {policy.K.shape[-1]} state variables; "
@@ -335,7 +343,7 @@ def run(args) -> int:
     rows = run_trials(args.subject, trials, workers=max(1, args.workers), evaluation=evaluation)
     cost_name = f"{task}_{expected.variant}"  # pickup: pickup_demo (a shaping cost) or pickup_scratch
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
-                if k in ("task", "variant", "target", "headings", "random", "heading_range", "trials", "seed", "demo",
+                if k in ("task", "variant", "target", "object", "headings", "random", "heading_range", "trials", "seed", "demo",
                          "init_noise", "rollouts")}
     if args.rollouts:
         arrays = rollout_arrays(rows)

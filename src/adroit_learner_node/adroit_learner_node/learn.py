@@ -25,6 +25,7 @@ from pathlib import Path
 
 from adroit_policy_node.policy_files import load_policy
 from adroit_sim_node.render import render_states
+from adroit_sim_node.scenes import OBJECTS
 from adroit_sim_node.settings import SimSettings
 
 from adroit_learner_node.inprocess import InProcessSampleSource
@@ -48,6 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("task", choices=sorted(TASKS))
     parser.add_argument("--variant", default=None, help="task variant (default: the task's first)")
     parser.add_argument("--target", default=None, help="positioning target pose (curl | point)")
+    parser.add_argument("--object", default=None, choices=list(OBJECTS),
+                        help="rotation: the object in the hand (default tube)")
     parser.add_argument("--iterations", type=int, default=None, help="default 15 (pickup: 10)")
     parser.add_argument("--samples", type=int, default=5, help="samples per iteration")
     parser.add_argument("--workers", type=int, default=1, help="sim + controller pairs")
@@ -73,7 +76,7 @@ def learner_params(args: argparse.Namespace, task: TaskSpec, out: Path, namespac
     """The learner node's ROS parameters for this command line."""
     return {
         names.PARAM_TASK: task.name, names.PARAM_VARIANT: task.variant, "target": args.target or "",
-        names.PARAM_ITERATIONS: args.iterations, names.PARAM_SAMPLES: args.samples,
+        "object": args.object or "", names.PARAM_ITERATIONS: args.iterations, names.PARAM_SAMPLES: args.samples,
         names.PARAM_OUTPUT_DIR: str(out.resolve()), names.PARAM_WORKERS: namespaces, "seed": args.seed,
         "resume": bool(args.resume), "config": str(args.config.resolve()) if args.config else "",
         "demo": str(args.demo.resolve()) if args.demo else "",
@@ -177,6 +180,10 @@ def watch_progress(progress: Progress, stop: threading.Event) -> None:
 def resolve_task(args: argparse.Namespace) -> TaskSpec:
     """The task the arguments name, with their defaults filled in (ValueError names a bad one)."""
     options = {"target": args.target} if args.target else {}
+    if args.object is not None:
+        if args.task != "rotation":
+            raise ValueError(f"--object {args.object}: only the rotation task takes another object")
+        options["object"] = args.object
     if args.task == "pickup":
         options["demo"] = args.demo
         args.variant = args.variant or ("demo" if args.demo else "scratch")

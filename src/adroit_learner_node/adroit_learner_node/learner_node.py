@@ -31,6 +31,7 @@ from adroit_learner_node.demo.replay import load_demo
 from adroit_learner_node.run import LearningRun, RunSettings, check_run_dir, learner_config, run_identity
 from adroit_learner_node.sample_source import PlacementGate, RosSampleSource
 from adroit_learner_node.tasks import make_task, pickup
+from adroit_sim_node.scenes import DEFAULT_OBJECT
 from adroit_msgs_py import names, qos
 from adroit_msgs_py.node_main import (
     BackgroundSpinner,
@@ -47,6 +48,7 @@ PARAMETERS = (
     (names.PARAM_TASK, "positioning", _S, "task: positioning | rotation | pickup"),
     (names.PARAM_VARIANT, "", _S, "task variant ('' = the task's default)"),
     ("target", "", _S, "positioning target pose ('' = the default)"),
+    ("object", "", _S, "rotation: the object in the hand ('' = the default, tube)"),
     (names.PARAM_ITERATIONS, 15, _I, "iterations K of Algorithm 1"),
     (names.PARAM_SAMPLES, 5, _I, "samples N per iteration"),
     (names.PARAM_OUTPUT_DIR, "runs/learn", _S, "run directory (metrics, checkpoint, policy, plots)"),
@@ -86,6 +88,10 @@ class LearnerNode(Node):
     def build_run(self) -> LearningRun:
         """The run the parameters describe; a bad parameter raises ValueError naming it."""
         options = {"target": self.p("target")} if self.p("target") else {}
+        if self.p(names.PARAM_TASK) == "rotation" and self.p("object"):
+            options["object"] = self.p("object")
+        elif self.p("object") not in ("", DEFAULT_OBJECT):
+            raise ValueError(f"object: only the rotation task takes another object, got {self.p('object')!r}")
         demo = self._demo()
         variant = self.p(names.PARAM_VARIANT) or None
         if self.p(names.PARAM_TASK) == "pickup":

@@ -76,6 +76,12 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
 
 
+def quat_rotate(quat_wxyz: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    """(3,) `vec` rotated by the unit (w, x, y, z) quaternion: q (0, v) q*."""
+    w, *axis = quat_mul(quat_mul(quat_wxyz, np.array([0.0, *vec])), np.array([quat_wxyz[0], *(-np.asarray(quat_wxyz[1:]))]))
+    return np.array(axis)
+
+
 def tube_axis(rotvec: np.ndarray) -> np.ndarray:
     """(..., 3) unit vectors along a tube's axis (its body x) for (..., 3) rotation vectors."""
     r = np.asarray(rotvec, dtype=float)

@@ -58,6 +58,7 @@ TIMINGS = (TIMING_REALTIME, TIMING_LOCKSTEP)
 # Simulated hardware parameters.
 PARAM_DRIVER = "driver"
 PARAM_SCENE = "scene"
+PARAM_OBJECT = "object"
 PARAM_PUBLISH_RATE = "publish_rate"
 PARAM_SUPPLY_PRESSURE = "supply_pressure_kpa"
 PARAM_TIME_CONSTANT = "time_constant_s"

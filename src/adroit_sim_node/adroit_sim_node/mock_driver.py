@@ -127,7 +127,7 @@ class MockDriver(HandDriver):
         if scene.has_object:
             pos, quat = scenes.initial_object_pose(initial, scene, rng)
             yaw_axis = np.array([1 - 2 * quat[3] ** 2, 2 * quat[0] * quat[3], 0.0])
-            half = 0.5 * scenes.TUBE_LENGTH_M * yaw_axis
+            half = 0.5 * scene.object.length_m * yaw_axis
             self._markers = np.stack([pos + half, pos - half])
         span = self.pneumatics.config.supply_pressure_kpa
         pressure = self.pneumatics.pretension_kpa()

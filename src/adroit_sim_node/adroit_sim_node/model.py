@@ -184,16 +184,20 @@ def add_floor(spec: mujoco.MjSpec, scene: scenes.SceneConfig):
                                    contype=bits, conaffinity=bits)
 
 
-def add_tube(spec: mujoco.MjSpec):
-    """The tube: a free body with a solid cylinder along its x axis and a marker site at each end."""
-    half = scenes.TUBE_LENGTH_M / 2
+def add_object(spec: mujoco.MjSpec, obj: scenes.ObjectSpec):
+    """The object: a free body (`TUBE_BODY`) with its solid geom along its x axis and a
+    motion-capture marker site at each end."""
+    half = obj.length_m / 2
     body = spec.worldbody.add_body(name=TUBE_BODY)
     body.add_freejoint(name=TUBE_JOINT)
-    # Cylinders lie along their local z: turn it onto the body's x axis.
-    body.add_geom(name="tube_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                  size=[scenes.TUBE_RADIUS_M, half, 0], quat=[0.7071068, 0, 0.7071068, 0],
-                  mass=scenes.TUBE_MASS_KG, condim=4, contype=TUBE_CONTACT_BITS,
-                  conaffinity=TUBE_CONTACT_BITS, rgba=[0.55, 0.35, 0.2, 1])
+    if obj.shape == scenes.CYLINDER:
+        # Cylinders lie along their local z: turn it onto the body's x axis.
+        shape = dict(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[obj.half_width_m, half, 0],
+                     quat=[0.7071068, 0, 0.7071068, 0])
+    else:
+        shape = dict(type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, obj.half_width_m, obj.half_width_m])
+    body.add_geom(name="tube_geom", mass=obj.mass_kg, condim=4, contype=TUBE_CONTACT_BITS,
+                  conaffinity=TUBE_CONTACT_BITS, rgba=[0.55, 0.35, 0.2, 1], **shape)
     for name, sign in zip(MARKER_NAMES, (1.0, -1.0)):
         body.add_site(name=name, pos=[sign * half, 0, 0], size=[0.006, 0, 0], rgba=[1, 0.2, 0.2, 1])
     return body
@@ -221,7 +225,7 @@ def add_joint_locks(spec: mujoco.MjSpec, joints: tuple[str, ...]) -> None:
 
 def build_spec(scene: scenes.SceneConfig, pneumatics: PneumaticsConfig,
                locked_joints: tuple[str, ...] = ()) -> mujoco.MjSpec:
-    """The full spec of `scene`: hand, actuators, solver, mount, floor/table, tube, joint locks."""
+    """The full spec of `scene`: hand, actuators, solver, mount, floor/table, object, joint locks."""
     spec = load_hand_spec()
     strip_unused(spec)
     add_tendon_actuators(spec, pneumatics)
@@ -229,7 +233,7 @@ def build_spec(scene: scenes.SceneConfig, pneumatics: PneumaticsConfig,
     mount_hand(spec, scene)
     add_floor(spec, scene)
     if scene.has_object:
-        add_tube(spec)
+        add_object(spec, scene.object)
     add_joint_locks(spec, locked_joints)
     add_view(spec)
     return spec

@@ -32,7 +32,7 @@ from adroit_sim_node.settings import SimSettings, open_driver
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-class _Camera:
+class PalmCamera:
     """A renderer looking at the palm of a driver's model."""
 
     def __init__(self, driver: MujocoDriver, width: int, height: int):
@@ -81,7 +81,7 @@ def render_states(states: np.ndarray, layout: StateLayout, scene: str, out: Path
     hand, d = driver.hand, driver.data
     if layout.has_object and not hand.has_tube:
         raise ValueError(f"layout {layout.name!r} has an object but scene {scene!r} has none")
-    cam = _Camera(driver, width, height)
+    cam = PalmCamera(driver, width, height)
     frames = []
     for x in states:
         d.qpos[hand.qpos_adr] = x[layout.slice("q")]
@@ -99,7 +99,7 @@ def render_live(scene: str, out: Path, seconds: float = 2.0, policy: str = "zero
         raise ValueError(f"policy: expected 'zero' or 'random', got {policy!r}")
     driver = _driver(scene, gravity)
     rng = np.random.default_rng(seed)
-    cam = _Camera(driver, width, height)
+    cam = PalmCamera(driver, width, height)
     frames = [cam.frame()]
     for _ in range(round(seconds / CONTROL_PERIOD_S)):
         driver.write(rng.uniform(-1, 1, N_CYLINDERS) if policy == "random" else np.zeros(N_CYLINDERS))

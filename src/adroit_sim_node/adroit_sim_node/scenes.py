@@ -8,11 +8,13 @@ Frames: the hand's own frame has the fingers along +z and the palm facing -y
 the fingers towards -y. A scene mounts the hand's wrist at `mount_pos` with
 `mount_quat` (w, x, y, z). World z is up; gravity is -z.
 
-The tube (paper section 4.1: "a long tube filled with coffee beans") is a solid
-cylinder of `TUBE_LENGTH_M` x `TUBE_RADIUS_M`, `TUBE_MASS_KG`: 0.49 l of beans
-at a bulk density of about 0.4 kg/l plus a 0.05 kg shell. Its weight (2.5 N)
-acts 0.05-0.1 m from the finger joints, a large share of what one finger's
-0.42 N*m of flexion torque can hold, so it is heavy for the hand, as in the paper.
+The object (paper section 4.1: "a long tube filled with coffee beans") is one of `OBJECTS`;
+the default, ``tube``, is a solid cylinder of `TUBE_LENGTH_M` x `TUBE_RADIUS_M`, `TUBE_MASS_KG`:
+0.49 l of beans at a bulk density of about 0.4 kg/l plus a 0.05 kg shell. Its weight (2.5 N)
+acts 0.05-0.1 m from the finger joints, a large share of what one finger's 0.42 N*m of
+flexion torque can hold, so it is heavy for the hand, as in the paper. The other three vary
+it as the paper's table 2 does (four objects): a shorter, lighter rod, a thicker cylinder
+and a square bar.
 """
 
 from __future__ import annotations
@@ -38,6 +40,51 @@ GRAVITIES: tuple[str, ...] = (GRAVITY_AGAINST, GRAVITY_ASSISTED)
 TUBE_LENGTH_M = 0.25
 TUBE_RADIUS_M = 0.025
 TUBE_MASS_KG = 0.25
+
+CYLINDER = "cylinder"
+BOX = "box"
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """An elongated object: its shape, size and mass.
+
+    Attributes:
+        name: its name in `OBJECTS` (the sim's ``object`` parameter).
+        shape: `CYLINDER` or `BOX` (a bar of square section).
+        half_width_m: a cylinder's radius, or half the side of a bar's section, m.
+        length_m: its length along its axis (the body x), m; a motion-capture marker sits at each end.
+        mass_kg: its mass, kg.
+    """
+
+    name: str
+    shape: str
+    half_width_m: float
+    length_m: float
+    mass_kg: float
+
+
+OBJECTS: dict[str, ObjectSpec] = {o.name: o for o in (
+    ObjectSpec("tube", CYLINDER, TUBE_RADIUS_M, TUBE_LENGTH_M, TUBE_MASS_KG),
+    ObjectSpec("rod", CYLINDER, 0.015, 0.18, 0.10),
+    ObjectSpec("thick-cylinder", CYLINDER, 0.032, 0.22, 0.30),
+    ObjectSpec("bar", BOX, 0.02, 0.22, 0.20),
+)}
+"""The objects a scene can hold, by name; the first is the default."""
+DEFAULT_OBJECT = "tube"
+
+
+def object_spec(name: str) -> ObjectSpec:
+    """The object called `name`.
+
+    Raises:
+        ValueError: naming the known objects.
+    """
+    try:
+        return OBJECTS[name]
+    except KeyError:
+        raise ValueError(f"object: expected one of {list(OBJECTS)}, got {name!r}") from None
+
 TABLE_HEIGHT_M = 0.0
 """Pickup: the table top is the plane z = 0 (the pickup cost lifts the tube to z = 0.12 m)."""
 
@@ -71,6 +118,10 @@ _ROT_Z_180 = (0.0, 0.0, 0.0, 1.0)
 PALM_UP = _rot_x(-math.pi / 2)
 # The same, turned over about the hand's axis: palm down.
 PALM_DOWN = _product(PALM_UP, _ROT_Z_180)
+# Rotation: palm up, the fingers tilted `ROTATION_TILT_DEG` below the horizontal, so that an
+# object on the hand rolls into the curled fingers instead of back to the heel of the palm.
+ROTATION_TILT_DEG = 40.0
+ROTATION_MOUNT = _product(_rot_x(-math.radians(ROTATION_TILT_DEG)), PALM_UP)
 # Pickup: fingers 30 degrees below the horizontal (+y, down), palm facing the table.
 PICKUP_MOUNT = _product(_rot_x(-2 * math.pi / 3), _ROT_Z_180)
 
@@ -93,32 +144,32 @@ _CUP = dict(
     FFJ2=0.7, FFJ1=0.9, MFJ2=0.7, MFJ1=0.9, RFJ2=0.7, RFJ1=0.9, LFJ2=0.7, LFJ1=0.9,
     THJ4=0.5, THJ3=0.5,
 )
-# WRJ1 turns the palm about its normal, and with it a tube lying in the cup
-# (about 56 degrees of yaw per rad). From its ulnar side (-0.47 of [-0.52, 0.17])
-# the wrist can turn the tube about 36 degrees clockwise, from its radial side
-# (+0.12) as far anticlockwise; from the middle (-0.2) only about 20 either way.
-_CUP_ULNAR = {**_CUP, "WRJ1": -0.47}
-_CUP_RADIAL = {**_CUP, "WRJ1": 0.12}
+# The fingers' proximal phalanges half raised and their middle phalanges curled: a hook whose
+# floor is the proximal phalanges and whose wall is the middle ones; the thumb at rest beside it.
+_HOOK = dict(FFJ2=0.6, FFJ1=0.5, MFJ2=0.6, MFJ1=0.5, RFJ2=0.6, RFJ1=0.5, LFJ2=0.6, LFJ1=0.5)
 
 HAND_POSES: dict[str, dict[str, float]] = {
     "zero": _pose(),
     "mid": _mid_pose(),
     # Fingers half curled (DIPs follow through the coupling): a cradle for the tube.
     "cradle": _pose(**_CRADLE),
-    # Fingers curled and the thumb raised over the palm: a cup whose floor is the
-    # palm's heel. The rotation scene's tube lies there, off the finger joints.
-    # The wrist's deviation (WRJ1, which turns the palm about its normal) sits
-    # near the middle of its asymmetric range, so it can turn the tube either way.
+    # Fingers curled, the thumb raised over the palm and the wrist a little to the ulnar side.
     "cup": _pose(**_CUP),
-    # The cup with the wrist deviated to one side: where a clockwise (ulnar) or an
-    # anticlockwise (radial) rotation starts, as a person turns the wrist the other
-    # way before turning an object.
-    "cup-ulnar": _pose(**_CUP_ULNAR),
-    "cup-radial": _pose(**_CUP_RADIAL),
+    # The rotation scene's grasp: the object lies across the fingers' hook, the thumb beside it;
+    # the thumb pushing one end while the fingers curl or open under the other turns it.
+    "hook": _pose(**_HOOK),
     "flexed": _pose(**{f"{f}{j}": 1.2 for f in ("FF", "MF", "RF", "LF") for j in ("J2", "J1")},
                     **{j: 1.37 for j in COUPLED_JOINTS}, THJ3=1.0),
 }
 """Named hand poses (rad), every joint named; each lies within `JOINT_LIMITS`."""
+
+FINGERS_TURN_ANTICLOCKWISE = (0.0, 0.0, -0.26, 0.92, 0.35, 0.8, -0.22, 0.38, 0.1, 0.39, 0.16, 0.91, 1.05,
+                              1.17, 0.68, -0.02, 0.76, 1.21, 0.02, -0.13, 0.43, 0.09, -0.52, -1.03)
+"""A finger and thumb posture (`JOINT_NAMES` order, rad; the wrist's two entries unused) that,
+servoed to from the rotation scene's start with the wrist locked, turns the tube anticlockwise
+by tens of degrees: the thumb pushes its radial end towards the fingertips while the fingers
+let it pivot. Found by a random search over joint targets, and kept because the turn hardly
+depends on the sensor noise's seed."""
 
 
 @dataclass(frozen=True)
@@ -130,12 +181,13 @@ class SceneConfig:
         gravity: `GRAVITY_AGAINST` or `GRAVITY_ASSISTED` (only `positioning` offers both).
         mount_pos: (3,) wrist joint position in the world, m.
         mount_quat: (4,) hand orientation in the world, w-x-y-z.
-        has_object: whether the tube is in the scene.
-        object_pos: (3,) the tube's initial center, m (world).
-        object_on_hand: whether the tube starts resting on the hand (its weight is then
+        has_object: whether an object is in the scene.
+        object_pos: (3,) the object's initial center, m (world).
+        object_on_hand: whether the object starts resting on the hand (its weight is then
             included in the gravity-balanced pre-tension).
         has_table: whether a table plane is at `TABLE_HEIGHT_M` (hand-table contact disabled).
         default_pose: name in `HAND_POSES` used when no pose is given.
+        object_name: which of `OBJECTS` the scene holds (when it `has_object`).
     """
 
     name: str
@@ -147,6 +199,11 @@ class SceneConfig:
     object_on_hand: bool
     has_table: bool
     default_pose: str
+    object_name: str = DEFAULT_OBJECT
+
+    @property
+    def object(self) -> ObjectSpec:
+        return OBJECTS[self.object_name]
 
     def __post_init__(self) -> None:
         if self.name not in SCENES:
@@ -155,43 +212,49 @@ class SceneConfig:
             raise ValueError(f"gravity: expected one of {GRAVITIES}, got {self.gravity!r}")
         if self.default_pose not in HAND_POSES:
             raise ValueError(f"default_pose: unknown pose {self.default_pose!r}")
+        object_spec(self.object_name)
 
 
 _MOUNT_HEIGHT_M = 0.3
-ROTATION_TUBE_ON_PALM_M = 0.035
-"""Rotation: the tube's initial distance from the wrist along the fingers (hand z), m."""
+ROTATION_OBJECT_ALONG_HAND_M = 0.129
+"""Rotation: the object's initial distance from the wrist along the fingers (hand z), m: over
+the knuckles, on the proximal phalanges."""
+_PROXIMAL_SURFACE_M = 0.0236
+"""How far the hook pose's proximal phalanges lie above the hand's x-z plane (hand -y), m."""
 
 
-def scene_config(name: str, gravity: str = GRAVITY_AGAINST) -> SceneConfig:
-    """The scene called `name`; `gravity` chooses the positioning orientation.
+def scene_config(name: str, gravity: str = GRAVITY_AGAINST, object_name: str = DEFAULT_OBJECT) -> SceneConfig:
+    """The scene called `name`; `gravity` chooses the positioning orientation, `object_name` the object.
 
     Raises:
-        ValueError: for an unknown scene or gravity, or a gravity other than
-            "against" for scenes whose orientation is fixed (rotation: palm up;
-            pickup: 30 degrees, palm down).
+        ValueError: for an unknown scene, gravity or object, a gravity other than "against" for
+            scenes whose orientation is fixed (rotation: palm up; pickup: 30 degrees, palm down),
+            or an object other than the default for the positioning scene (which has none).
     """
     if name not in SCENES:
         raise ValueError(f"scene: expected one of {SCENES}, got {name!r}")
     if name != POSITIONING and gravity != GRAVITY_AGAINST:
         raise ValueError(f"gravity: scene {name!r} has a fixed orientation; only "
                          f"{POSITIONING!r} offers {GRAVITY_ASSISTED!r}")
+    half_width = object_spec(object_name).half_width_m
     mount = (0.0, 0.0, _MOUNT_HEIGHT_M)
     if name == POSITIONING:
+        if object_name != DEFAULT_OBJECT:
+            raise ValueError(f"object: scene {POSITIONING!r} has no object, got {object_name!r}")
         quat = PALM_UP if gravity == GRAVITY_AGAINST else PALM_DOWN
         return SceneConfig(name, gravity, mount, quat, False, (0.0, 0.0, 0.0), False, False, "zero")
     if name == ROTATION:
-        # Across the palm (along the hand's x) over its heel, 2 mm above the palm
-        # surface (hand y = -0.0111 m), where a tube dropped onto the cupped hand
-        # comes to rest; a reset lets it settle onto the hand. The floor (the
-        # table plane, hand contact off) lies `_MOUNT_HEIGHT_M` below the wrist,
-        # so a dropped tube lands there instead of falling without end.
-        in_hand = (0.011, -(0.0111 + TUBE_RADIUS_M + 0.002), ROTATION_TUBE_ON_PALM_M)
-        obj = tuple(m + o for m, o in zip(mount, _rotate(PALM_UP, in_hand)))
-        return SceneConfig(name, gravity, mount, PALM_UP, True, obj, True, True, "cup")
-    # Pickup: the tube lies on the table along x, under the fingers of the hand
+        # Across the fingers (along the hand's x), 2 mm above the hook's proximal phalanges,
+        # where an object dropped onto the tilted hand comes to rest against the middle
+        # phalanges; a reset lets it settle. The floor (the table plane, hand contact off)
+        # lies below the hand, so a dropped object lands there instead of falling without end.
+        in_hand = (-0.005, -(_PROXIMAL_SURFACE_M + half_width + 0.002), ROTATION_OBJECT_ALONG_HAND_M)
+        obj = tuple(m + o for m, o in zip(mount, _rotate(ROTATION_MOUNT, in_hand)))
+        return SceneConfig(name, gravity, mount, ROTATION_MOUNT, True, obj, True, True, "hook", object_name)
+    # Pickup: the object lies on the table along x, under the fingers of the hand
     # in its zero pose.
-    obj = (0.01, 0.14, TABLE_HEIGHT_M + TUBE_RADIUS_M)
-    return SceneConfig(name, gravity, (0.0, 0.0, 0.15), PICKUP_MOUNT, True, obj, False, True, "zero")
+    obj = (0.01, 0.14, TABLE_HEIGHT_M + half_width)
+    return SceneConfig(name, gravity, (0.0, 0.0, 0.15), PICKUP_MOUNT, True, obj, False, True, "zero", object_name)
 
 
 def hand_pose(**angles: float) -> np.ndarray:

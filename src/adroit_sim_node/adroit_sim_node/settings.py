@@ -61,6 +61,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(names.PARAM_DRIVER, "driver", "hand driver: mujoco, mock, package.module:Class or an "
                   "entry point of group adroit_sim_node.drivers", read_only=True),
     ParameterSpec(names.PARAM_SCENE, "scene", "scene: " + " | ".join(scenes.SCENES), read_only=True),
+    ParameterSpec(names.PARAM_OBJECT, "object", "the object of the rotation or pickup scene: "
+                  + " | ".join(scenes.OBJECTS), read_only=True),
     ParameterSpec(names.PARAM_GRAVITY, "gravity", "positioning orientation: finger flexion 'against' "
                   "gravity (palm up) or 'assisted' by it (palm down)", read_only=True),
     ParameterSpec(names.PARAM_TIMING, "timing", "realtime (wall-clock paced) | lockstep (one control "
@@ -122,6 +124,8 @@ class SimSettings:
         driver: ``mujoco``, ``mock``, ``package.module:Class`` or an entry point name
             (`adroit_sim_node.driver.resolve_driver`; resolved by `open_driver`).
         scene: one of `scenes.SCENES`.
+        object: the scene's object, one of `scenes.OBJECTS` (the positioning scene has none:
+            only the default is accepted there).
         gravity: `scenes.GRAVITIES` (only the positioning scene offers "assisted").
         timing: `names.TIMINGS` (a sim node's; in process every step is on request).
         publish_rate_hz: realtime sensor publish rate, Hz.
@@ -145,6 +149,7 @@ class SimSettings:
 
     driver: str = "mujoco"
     scene: str = scenes.POSITIONING
+    object: str = scenes.DEFAULT_OBJECT
     gravity: str = scenes.GRAVITY_AGAINST
     timing: str = names.TIMING_REALTIME
     publish_rate_hz: float = 100.0
@@ -185,7 +190,7 @@ class SimSettings:
         if unknown or len(set(self.locked_joint_names)) != len(self.locked_joint_names):
             raise ValueError(f"locked_joints: expected distinct joint names separated by commas, got "
                              f"{self.locked_joints!r}" + (f" ({unknown[0]!r} is not a joint)" if unknown else ""))
-        scenes.scene_config(self.scene, self.gravity)  # scene, gravity and their combination
+        scenes.scene_config(self.scene, self.gravity, self.object)  # scene, gravity, object, together
         if self.hand_pose and self.hand_pose not in scenes.HAND_POSES:
             raise ValueError(f"hand_pose: unknown pose {self.hand_pose!r}; expected one of "
                              f"{sorted(scenes.HAND_POSES)}")
@@ -199,7 +204,7 @@ class SimSettings:
     def driver_config(self) -> DriverConfig:
         """The driver's configuration: scene, pneumatics and sensor noise."""
         return DriverConfig(
-            scene=scenes.scene_config(self.scene, self.gravity),
+            scene=scenes.scene_config(self.scene, self.gravity, self.object),
             pneumatics=PneumaticsConfig(
                 supply_pressure_kpa=self.supply_pressure_kpa, time_constant_s=self.time_constant_s,
                 finger_force_n=self.finger_force_n, wrist_force_n=self.wrist_force_n,

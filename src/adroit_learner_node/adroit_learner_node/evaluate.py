@@ -1,7 +1,7 @@
 """`adroit evaluate POLICY_OR_DEMO --task TASK ...`: success of a controller in any task.
 
     adroit evaluate POLICY_OR_DEMO --task TASK [--variant V] [--target NAME] [--object O] [--trials M] --out DIR
-                    [--rollouts] [--seed S] [--init-noise F] [--workers W]
+                    [--rollouts] [--seed S] [--init-noise F] [--workers W] [--cluster ADDRESS]
                     pickup: (--headings A0:A1:STEP | A,B,C | --random N [--heading-range A0:A1]) [--demo FILE]
 
 POLICY_OR_DEMO is a policy file (``.npz``/``.pt``, e.g. a run's ``policy.npz``)
@@ -39,6 +39,7 @@ import numpy as np
 
 from adroit_learner_node import seeds
 from adroit_learner_node.demo.replay import load_demo, replay_policy
+from adroit_learner_node.cluster import cluster_address
 from adroit_learner_node.inprocess import InProcessSampleSource
 from adroit_learner_node.outputs import atomic_write_json, atomic_write_text
 from adroit_learner_node.parallel import process_pool
@@ -194,15 +195,15 @@ def run_trial(trial: Trial) -> dict:
 
 
 def run_trials(subject: Path, trials: list[Trial], demo: Path | None = None, init_noise: float = 0.01,
-               workers: int = 1, evaluation: Evaluation | None = None) -> list[dict]:
-    """All trials, in parallel over `workers` processes, in trial order (`evaluation`, when
-    given, replaces `demo` and `init_noise`; the default is a pickup)."""
+               workers: int = 1, evaluation: Evaluation | None = None, cluster: str | None = None) -> list[dict]:
+    """All trials, in parallel over `workers` processes (or the Ray `cluster`'s), in trial order
+    (`evaluation`, when given, replaces `demo` and `init_noise`; the default is a pickup)."""
     evaluation = evaluation or Evaluation(demo=demo, init_noise=init_noise)
     args = (str(subject), evaluation)
-    if workers <= 1:
+    if workers <= 1 and cluster is None:
         _init_worker(*args)
         return [run_trial(t) for t in trials]
-    with process_pool(workers, initializer=_init_worker, initargs=args) as pool:
+    with process_pool(workers, initializer=_init_worker, initargs=args, cluster=cluster) as pool:
         return list(pool.map(run_trial, trials, chunksize=max(1, len(trials) // (4 * workers))))
 
 
@@ -295,6 +296,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-noise", type=float, default=0.01,
                         help="initial-state noise, fraction of each variable's range (default %(default)s)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: cores)")
+    parser.add_argument("--cluster", default=None, metavar="ADDRESS",
+                        help="run the trials as tasks of the Ray cluster at ADDRESS (host:port; default "
+                             "RAY_ADDRESS if set, else local processes)")
 
 
 def checked(args) -> tuple[str, list[Trial]]:
@@ -331,6 +335,7 @@ def checked(args) -> tuple[str, list[Trial]]:
 def run(args) -> int:
     """Run the trials and write DIR/summary.json, DIR/trials.jsonl (and the success map, the rollouts)."""
     task, trials = checked(args)
+    cluster = cluster_address(args.cluster)
     policy, demo, kind = load_subject(args.subject)  # fail here, not in a worker, on a bad file
     if demo is not None and task != "pickup":
         raise ValueError(f"{args.subject}: a demonstration replays in pickup, not {task}")
@@ -340,7 +345,8 @@ def run(args) -> int:
         raise ValueError(f"{args.subject}: a policy of {policy.K.shape[-1]} state variables; "
                          f"{expected.title} has {expected.layout.dim}")
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = run_trials(args.subject, trials, workers=max(1, args.workers), evaluation=evaluation)
+    rows = run_trials(args.subject, trials, workers=max(1, args.workers), evaluation=evaluation,
+                      cluster=cluster)
     cost_name = f"{task}_{expected.variant}"  # pickup: pickup_demo (a shaping cost) or pickup_scratch
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()
                 if k in ("task", "variant", "target", "object", "headings", "random", "heading_range", "trials", "seed", "demo",

@@ -110,6 +110,8 @@ class StudySettings:
         seed: study seed (0 <= seed < 1000).
         videos: rollout videos in the report, at this many named conditions (0..4).
         workers: processes; resume: continue in an existing `out`.
+        cluster: a Ray cluster's address whose tasks run the study's jobs (None: `workers` local
+            processes); the results are the same.
         config_file: the study file the settings were read from (None: built in code).
     """
 
@@ -144,6 +146,7 @@ class StudySettings:
     videos: int = field(default=4, compare=False)
     workers: int = field(default_factory=default_workers, compare=False)
     resume: bool = field(default=False, compare=False)
+    cluster: str | None = field(default=None, compare=False)
     config_file: Path | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -184,7 +187,7 @@ class StudySettings:
         """Each setting of its type (a YAML file can hold anything); integers where floats go become floats."""
         for f in fields(self):
             value, kind = getattr(self, f.name), f.type
-            if f.name in ("out", "networks", "config_file"):
+            if f.name in ("out", "networks", "config_file", "cluster"):
                 continue
             if kind == "float" and isinstance(value, int) and not isinstance(value, bool):
                 object.__setattr__(self, f.name, float(value))
@@ -238,7 +241,7 @@ class StudySettings:
         return d
 
 
-RUNTIME_KEYS = ("out", "workers", "resume", "config_file")
+RUNTIME_KEYS = ("out", "workers", "resume", "cluster", "config_file")
 """`StudySettings` fields that belong to one invocation, not to the study file."""
 CONFIG_KEYS = tuple(f.name for f in fields(StudySettings) if f.name not in RUNTIME_KEYS)
 """The keys of a study file."""
@@ -298,7 +301,7 @@ def read_config(path: Path) -> dict:
 def load_settings(path: Path | None = None, overrides: Mapping[str, object] | None = None,
                   **runtime: object) -> StudySettings:
     """`StudySettings` from the study file `path` (None: `DEFAULT_CONFIG`), with `overrides` of its
-    keys (the command line's) and the invocation's `runtime` fields (out, workers, resume).
+    keys (the command line's) and the invocation's `runtime` fields (out, workers, resume, cluster).
 
     A problem of the file raises ValueError naming the file and the key; a bad override raises
     `SettingError` naming its key, which the caller turns into its option's name.

@@ -1,11 +1,12 @@
 """``adroit generalize``: the paper's section 8 as one resumable study.
 
     adroit generalize --out DIR [--config STUDY.yaml] [--seed S] [--conditions N] [--span-deg D]
-                      [--iterations K] [--samples N] [--trials M] [--workers W] [--no-video] [--resume]
+                      [--iterations K] [--samples N] [--trials M] [--workers W] [--cluster ADDRESS]
+                      [--no-video] [--resume]
 
 The study file (`settings.DEFAULT_CONFIG` unless ``--config``) holds every setting; the options
 override the few that are varied most. `Study.run` runs the stages (`stages`) in a pool of
-`workers` processes, each stage skipping the artifacts that exist (``--resume``), then writes the
+`workers` processes (or as a Ray cluster's tasks, ``--cluster``), each stage skipping the artifacts that exist (``--resume``), then writes the
 figures, tables, ``report.md`` and ``summary.json`` (`report`); one progress bar shows the whole
 study. `measure_cell` measures one condition's demonstration as the study does, without a study.
 """
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from adroit_msgs_py.layout import HAND_OBJECT
+from adroit_learner_node.cluster import cluster_address
 from adroit_learner_node.demo.operator import ScriptedOperator, demonstrate
 from adroit_learner_node.generalize import stages, trials as tr
 from adroit_learner_node.generalize.figures import rate
@@ -77,7 +79,7 @@ class Study(StudyPlan):
         """Every stage, then the report; returns summary.json's content."""
         self.prepare()
         with Progress(self.total_units(), "", "u") as progress:
-            with tr.TrialPool(self.s.workers) as pool:
+            with tr.TrialPool(self.s.workers, self.s.cluster) as pool:
                 for name, stage in STAGES:
                     progress.stage(name)
                     start = time.monotonic()
@@ -169,7 +171,8 @@ def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialP
 
 
 OPTIONS = {"seed": "--seed", "conditions": "--conditions", "span_deg": "--span-deg", "iterations": "--iterations",
-           "samples": "--samples", "trials": "--trials", "workers": "--workers", "videos": "--no-video",
+           "samples": "--samples", "trials": "--trials", "workers": "--workers", "cluster": "--cluster",
+           "videos": "--no-video",
            "out": "--out", "resume": "--resume"}
 """The settings that options give, by setting; every other setting is the study file's."""
 SUMMARY_KEYS = ("nearest_neighbor_success", "nn_full_success", "nn_blind_touch_success", "nn_small_success",
@@ -193,6 +196,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=int, default=None, help=f"episodes per iteration {default('samples')}")
     parser.add_argument("--trials", type=int, default=None, help=f"per evaluation {default('trials')}")
     parser.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    parser.add_argument("--cluster", default=None, metavar="ADDRESS",
+                        help="run the study's jobs as tasks of the Ray cluster at ADDRESS (host:port; "
+                             "default RAY_ADDRESS if set, else local processes)")
     parser.add_argument("--no-video", action="store_true", help="no rollout videos in the report")
     parser.add_argument("--resume", action="store_true", help="continue the study in --out")
 
@@ -206,6 +212,7 @@ def settings_from_args(args) -> StudySettings:
     runtime = {"out": args.out, "resume": bool(args.resume)}
     if args.workers is not None:
         runtime["workers"] = args.workers
+    runtime["cluster"] = cluster_address(args.cluster)
     try:
         return load_settings(args.config, given, **runtime)
     except SettingError as exc:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -173,17 +173,19 @@ def default_workers() -> int:
 
 
 class TrialPool:
-    """A pool of spawned trial workers (or this process for ``workers <= 1``)."""
+    """A pool of spawned trial workers (or this process for ``workers <= 1``), or a Ray cluster's
+    tasks (`cluster`, an address)."""
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, cluster: str | None = None):
         self.workers = max(1, workers)
         # Spawned, not forked (`adroit_learner_node.parallel`): a fork can inherit a lock held by a
         # DDS or BLAS thread of the parent and hang.
-        self._pool = process_pool(self.workers, initializer=init_worker) if self.workers > 1 else None
+        use_pool = self.workers > 1 or cluster is not None
+        self._pool = process_pool(self.workers, initializer=init_worker, cluster=cluster) if use_pool else None
 
     @property
-    def executor(self) -> ProcessPoolExecutor | None:
-        """The process pool, or None when work runs in this process."""
+    def executor(self) -> Executor | None:
+        """The process pool (or the cluster's executor), or None when work runs in this process."""
         return self._pool
 
     def imap(self, fn: Callable, specs: Sequence, on_done: Callable[[], None] = lambda: None) -> Iterator:

@@ -1,0 +1,185 @@
+"""Where a lockstep tick's time goes: each part of the path timed alone, beside the whole graph.
+
+A lockstep tick of the rotation scene (dx = 100, du = 40) is, in order:
+
+1. physics: the driver's 25 steps of 2 ms (`MujocoDriver.step`);
+2. read: the driver's reading at the new state (`mj_forward`, sensor noise, markers);
+3. sim encode: the frame's seven messages built from the reading (`sensors.*_to_msg`, /clock);
+4. sim serialize: rclpy's CDR serialization of those messages (what `publish` does first);
+5. controller deserialize and decode: back to messages, then to arrays (`STREAM_DECODERS`) and
+   the state x (`FrameAssembler`);
+6. policy: the linear-Gaussian controller's action with noise (`EpisodeRunner.act`);
+7. command encode and serialize, then the sim's deserialize and decode (`valves_from_msg`).
+
+Each part runs alone in this process, `--ticks` times, and prints its median. Then a real sim
+node and controller node (two processes, Fast DDS) run `--episodes` lockstep episodes, and the
+whole tick's median is printed beside the sum of the parts: the rest is DDS transport, the
+executors' wake-ups and the nodes' own bookkeeping. The ratio of everything but physics to
+physics is the figure to bring below 1. Figures only; nothing is asserted.
+
+Run: source env.sh && python bench/bench_tick.py [--ticks 2000] [--episodes 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(REPO / "tests"), str(REPO / "tests" / "policy")]
+
+from results import recorded  # noqa: E402
+
+
+def median_ms(fn, n: int, before=lambda: None) -> float:
+    """Median wall time of `fn()` over `n` calls, ms (after 20 warm-up calls), each call after an
+    untimed `before()`."""
+    times = []
+    for i in range(20 + n):
+        before()
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return 1e3 * statistics.median(times[20:])
+
+
+def frame_messages(reading, stamp: int) -> dict:
+    """The frame's messages by topic, as the sim's `FramePublisher` builds them."""
+    from adroit_msgs_py import names, sensors
+    from adroit_msgs_py.stamps import to_time_msg
+    from rosgraph_msgs.msg import Clock
+
+    r = reading
+    return {
+        names.CLOCK: Clock(clock=to_time_msg(stamp)),
+        names.JOINT_STATES: sensors.JOINTS.to_msg(stamp, position=r.q, velocity=r.qdot, effort=r.joint_effort),
+        names.CYLINDER_STATES: sensors.CYLINDERS.to_msg(stamp, position=r.pressure_kpa, velocity=r.pressure_rate_kpa_s,
+                                                        effort=r.tendon_force_n),
+        names.TACTILE_STATES: sensors.TACTILE.to_msg(stamp, effort=r.touch_n),
+        names.MOCAP_MARKERS: sensors.markers_to_msg(stamp, r.markers),
+        names.MOCAP_OBJECT_POSE: sensors.pose_to_msg(stamp, r.obj_pos, r.obj_quat_wxyz),
+        names.MOCAP_OBJECT_TWIST: sensors.twist_to_msg(stamp, r.obj_linvel, r.obj_angvel),
+    }
+
+
+def parts(n: int) -> dict[str, float]:
+    """Median ms of each part of the tick, alone in this process."""
+    from policy_factories import random_lg
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from adroit_msgs_py import sensors
+    from adroit_msgs_py.layout import HAND_OBJECT
+    from adroit_msgs_py.timing import STEPS_PER_PERIOD
+    from adroit_policy_node.episode import EpisodeConfig, EpisodeRunner
+    from adroit_policy_node.factory import build_controller
+    from adroit_policy_node.frames import FrameAssembler
+    from adroit_policy_node.policy_node import STREAM_DECODERS
+    from adroit_sim_node.settings import SimSettings, open_driver
+
+    driver = open_driver(SimSettings(driver="mujoco", scene="rotation"))
+    u = np.zeros(40)
+    out = {}
+
+    def physics():
+        driver.write(u)
+        driver.step(STEPS_PER_PERIOD)
+
+    out["1. physics (25 steps)"] = median_ms(physics, n)
+    out["2. driver read"] = median_ms(driver.read, n, before=physics)  # each read at a new state
+    reading = driver.read()
+    out["3. sim encode (7 messages)"] = median_ms(lambda: frame_messages(reading, 1), n)
+    msgs = frame_messages(reading, 1)
+    types = {topic: type(m) for topic, m in msgs.items()}
+    out["4. sim serialize"] = median_ms(lambda: [serialize_message(m) for m in msgs.values()], n)
+    wire = {topic: serialize_message(m) for topic, m in msgs.items()}
+    streams = {topic: w for topic, w in wire.items() if topic in STREAM_DECODERS}
+    assembler = FrameAssembler(HAND_OBJECT)
+    frames = []
+    tick = [0]
+
+    def controller_in():
+        tick[0] += 1
+        frame = None
+        for topic, w in streams.items():
+            msg = deserialize_message(w, types[topic])
+            msg.header.stamp.nanosec = tick[0]  # a new frame each time, as the sim's stamps are
+            stamp, values = STREAM_DECODERS[topic][1](msg)
+            frame = assembler.add(topic, stamp, values, 0.0) or frame
+        frames.append(frame)
+
+    out["5. controller deserialize + decode"] = median_ms(controller_in, n)
+    frame = next(f for f in frames if f is not None)
+    policy = random_lg(np.random.default_rng(2), n + 40, HAND_OBJECT.dim)
+    runner = EpisodeRunner(build_controller(policy, HAND_OBJECT), EpisodeConfig(ticks=n + 40, noise_seed=1), "b")
+    out["6. policy (linear-Gaussian, noise)"] = median_ms(lambda: runner.act(frame), n)
+    command = np.random.default_rng(3).uniform(-1, 1, 40)
+
+    def command_path():
+        w = serialize_message(sensors.valves_to_msg(command))
+        sensors.valves_from_msg(deserialize_message(w, Float64MultiArray))
+
+    out["7. command encode + serialize + sim decode"] = median_ms(command_path, n)
+    driver.deactivate()
+    return out
+
+
+def graph_tick(ticks: int, episodes: int) -> float:
+    """Median ms per tick of lockstep episodes through a real sim and controller node."""
+    import rosgraph
+    from graph_helpers import call, get_param, module_domain_id, run_episode
+    from policy_factories import random_lg
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    from adroit_msgs_py import names, qos
+    from adroit_msgs_py.layout import HAND_OBJECT
+
+    domain = module_domain_id()
+    procs = [rosgraph.NodeProcess("adroit_sim_node", "sim", domain, params={"timing": "lockstep", "scene": "rotation"}),
+             rosgraph.NodeProcess("adroit_policy_node", "policy", domain, params={
+                 "timing": "lockstep", "state_layout": "hand_object", "episode.ticks": ticks})]
+    ros = rosgraph.TestNode(domain)
+    try:
+        pub = ros.node.create_publisher(Float64MultiArray, names.POLICY, qos.POLICY)
+        pub.publish(random_lg(np.random.default_rng(1), ticks, HAND_OBJECT.dim, version=1).to_msg())
+        assert rosgraph.wait_for(lambda: get_param(ros, "policy", names.PARAM_POLICY_VERSION) == 1, 30)
+        walls = []
+        for _ in range(episodes):
+            call(ros, Trigger, names.RESET, Trigger.Request())
+            ok, summary = run_episode(ros)
+            assert ok, summary
+            walls.append(summary["wall_s"])
+    finally:
+        ros.close()
+        for p in procs:
+            p.stop()
+    return 1e3 * statistics.median(walls) / ticks
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=int, default=2000, help="calls per part")
+    parser.add_argument("--episodes", type=int, default=5, help="lockstep episodes of 100 ticks through the graph")
+    args = parser.parse_args()
+    timed = parts(args.ticks)
+    whole = graph_tick(100, args.episodes)
+    physics = timed["1. physics (25 steps)"]
+    print(f"lockstep tick of the rotation scene (dx=100, du=40): median ms per tick, {args.ticks} calls per part")
+    for name, ms in timed.items():
+        print(f"  {name:<46} {ms:7.3f} ms  {100 * ms / whole:5.1f} %")
+    rest = whole - sum(timed.values())
+    print(f"  {'8. the rest: DDS, executors, node bookkeeping':<46} {rest:7.3f} ms  {100 * rest / whole:5.1f} %")
+    print(f"  {'whole tick through the graph (2 processes)':<46} {whole:7.3f} ms  100.0 %")
+    print(f"ROS overhead per frame / physics per frame: {(whole - physics) / physics:.2f} "
+          f"(everything but part 1, over part 1; target < 1)")
+
+
+if __name__ == "__main__":
+    with recorded("bench_tick"):
+        main()

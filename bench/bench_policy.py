@@ -12,7 +12,10 @@
    command out); and the same code path in-process without DDS.
 3. NN policy (6 x 150 ReLU, full state) inference time per tick.
 
-Usage: source env.sh && python bench/bench_policy.py [--realtime-s 20]
+With ``--contention N`` the realtime episodes run again beside N busy processes that this script
+starts and stops itself (a pure-Python spin each, as other work on a shared control PC would be).
+
+Usage: source env.sh && python bench/bench_policy.py [--realtime-s 20] [--contention 2]
 """
 
 from __future__ import annotations
@@ -203,9 +206,18 @@ def bench_nn(n: int = 2000) -> None:
     print(f"NN policy 6x150 ReLU (full state, float64, 1 thread) inference per tick: p50/p99 {pct(times)}")
 
 
+def busy_processes(n: int) -> list:
+    """`n` processes that spin a core each until killed."""
+    import subprocess
+
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--realtime-s", type=float, default=20.0, help="length of the realtime episode (s)")
+    parser.add_argument("--contention", type=int, default=0, metavar="N",
+                        help="also run the realtime episodes beside N busy processes (default 0: idle only)")
     args = parser.parse_args()
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
     bench_nn()
@@ -213,6 +225,16 @@ def main() -> None:
     bench_lockstep_graph()
     bench_realtime(args.realtime_s, sync=True)
     bench_realtime(args.realtime_s, sync=False)  # side by side: what the phase lock removes
+    if args.contention > 0:
+        busy = busy_processes(args.contention)
+        try:
+            print(f"== beside {args.contention} busy processes")
+            bench_realtime(args.realtime_s, sync=True)
+            bench_realtime(args.realtime_s, sync=False)
+        finally:
+            for proc in busy:
+                proc.kill()
+                proc.wait()
 
 
 if __name__ == "__main__":

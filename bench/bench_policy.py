@@ -117,7 +117,9 @@ def report_realtime(ok, summary, joint_times, command_times, status, sync) -> No
           f"timer period p50/p99 {status.get('period_p50_ms')} / {status.get('period_p99_ms')} ms")
 
 
-def bench_lockstep_graph(ticks: int = 100, episodes: int = 5) -> None:
+def lockstep_graph_episodes(ticks: int, episodes: int) -> tuple[list[float], dict]:
+    """Lockstep rotation episodes (a random linear-Gaussian policy) through a real sim node and
+    controller node: each episode's wall time, s, and the controller's last /diagnostics status."""
     from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
@@ -144,6 +146,11 @@ def bench_lockstep_graph(ticks: int = 100, episodes: int = 5) -> None:
         ros.close()
         for p in procs:
             p.stop()
+    return walls, status
+
+
+def bench_lockstep_graph(ticks: int = 100, episodes: int = 5) -> None:
+    walls, status = lockstep_graph_episodes(ticks, episodes)
     wall = float(np.median(walls))
     print(f"lockstep graph (rotation, dx=100, du=40, T={ticks}): {ticks / wall:.0f} ticks/s, "
           f"episode {wall:.3f} s = {ticks * 0.05 / wall:.1f}x real time (median of {episodes})")

@@ -4,7 +4,7 @@ A lockstep tick of the rotation scene (dx = 100, du = 40) is, in order:
 
 1. physics: the driver's 25 steps of 2 ms (`MujocoDriver.step`);
 2. read: the driver's reading at the new state (`mj_forward`, sensor noise, markers);
-3. sim encode: the frame's seven messages built from the reading (`sensors.*_to_msg`, /clock);
+3. sim encode: the frame's seven messages built from the reading (`frame_publisher.frame_messages`);
 4. sim serialize: rclpy's CDR serialization of those messages (what `publish` does first);
 5. controller deserialize and decode: back to messages, then to arrays (`STREAM_DECODERS`) and
    the state x (`FrameAssembler`);
@@ -48,25 +48,6 @@ def median_ms(fn, n: int, before=lambda: None) -> float:
     return 1e3 * statistics.median(times[20:])
 
 
-def frame_messages(reading, stamp: int) -> dict:
-    """The frame's messages by topic, as the sim's `FramePublisher` builds them."""
-    from adroit_msgs_py import names, sensors
-    from adroit_msgs_py.stamps import to_time_msg
-    from rosgraph_msgs.msg import Clock
-
-    r = reading
-    return {
-        names.CLOCK: Clock(clock=to_time_msg(stamp)),
-        names.JOINT_STATES: sensors.JOINTS.to_msg(stamp, position=r.q, velocity=r.qdot, effort=r.joint_effort),
-        names.CYLINDER_STATES: sensors.CYLINDERS.to_msg(stamp, position=r.pressure_kpa, velocity=r.pressure_rate_kpa_s,
-                                                        effort=r.tendon_force_n),
-        names.TACTILE_STATES: sensors.TACTILE.to_msg(stamp, effort=r.touch_n),
-        names.MOCAP_MARKERS: sensors.markers_to_msg(stamp, r.markers),
-        names.MOCAP_OBJECT_POSE: sensors.pose_to_msg(stamp, r.obj_pos, r.obj_quat_wxyz),
-        names.MOCAP_OBJECT_TWIST: sensors.twist_to_msg(stamp, r.obj_linvel, r.obj_angvel),
-    }
-
-
 def parts(n: int) -> dict[str, float]:
     """Median ms of each part of the tick, alone in this process."""
     from policy_factories import random_lg
@@ -80,6 +61,7 @@ def parts(n: int) -> dict[str, float]:
     from adroit_policy_node.factory import build_controller
     from adroit_policy_node.frames import FrameAssembler
     from adroit_policy_node.policy_node import STREAM_DECODERS
+    from adroit_sim_node.frame_publisher import frame_messages
     from adroit_sim_node.settings import SimSettings, open_driver
 
     driver = open_driver(SimSettings(driver="mujoco", scene="rotation"))
@@ -131,34 +113,9 @@ def parts(n: int) -> dict[str, float]:
 
 def graph_tick(ticks: int, episodes: int) -> float:
     """Median ms per tick of lockstep episodes through a real sim and controller node."""
-    import rosgraph
-    from graph_helpers import call, get_param, module_domain_id, run_episode
-    from policy_factories import random_lg
-    from std_msgs.msg import Float64MultiArray
-    from std_srvs.srv import Trigger
+    from bench_policy import lockstep_graph_episodes
 
-    from adroit_msgs_py import names, qos
-    from adroit_msgs_py.layout import HAND_OBJECT
-
-    domain = module_domain_id()
-    procs = [rosgraph.NodeProcess("adroit_sim_node", "sim", domain, params={"timing": "lockstep", "scene": "rotation"}),
-             rosgraph.NodeProcess("adroit_policy_node", "policy", domain, params={
-                 "timing": "lockstep", "state_layout": "hand_object", "episode.ticks": ticks})]
-    ros = rosgraph.TestNode(domain)
-    try:
-        pub = ros.node.create_publisher(Float64MultiArray, names.POLICY, qos.POLICY)
-        pub.publish(random_lg(np.random.default_rng(1), ticks, HAND_OBJECT.dim, version=1).to_msg())
-        assert rosgraph.wait_for(lambda: get_param(ros, "policy", names.PARAM_POLICY_VERSION) == 1, 30)
-        walls = []
-        for _ in range(episodes):
-            call(ros, Trigger, names.RESET, Trigger.Request())
-            ok, summary = run_episode(ros)
-            assert ok, summary
-            walls.append(summary["wall_s"])
-    finally:
-        ros.close()
-        for p in procs:
-            p.stop()
+    walls, _ = lockstep_graph_episodes(ticks, episodes)
     return 1e3 * statistics.median(walls) / ticks
 
 

@@ -23,7 +23,7 @@ ADDRESS_VAR = "RAY_ADDRESS"
 """Ray's own variable naming the cluster to join."""
 
 _initialized: set[bytes] = set()
-"""In a Ray worker process: the (initializer, arguments) that have run there."""
+"""In a Ray worker process: the keys of the (initializer, arguments) that have run there."""
 
 
 def cluster_address(requested: str | None) -> str | None:
@@ -34,13 +34,13 @@ def cluster_address(requested: str | None) -> str | None:
     return address.strip() if address else None
 
 
-def _run(initializer: Callable | None, initargs: tuple, fn: Callable, args: tuple, kwargs: dict):
-    """A job in a Ray worker: the pool's initializer once per worker process, then the job."""
-    if initializer is not None:
-        key = pickle.dumps((initializer, initargs))
-        if key not in _initialized:
-            initializer(*initargs)
-            _initialized.add(key)
+def _run(initializer: Callable | None, initargs: tuple, init_key: bytes, fn: Callable, args: tuple,
+         kwargs: dict):
+    """A job in a Ray worker: the pool's initializer once per worker process (`init_key` names
+    it and its arguments), then the job."""
+    if initializer is not None and init_key not in _initialized:
+        initializer(*initargs)
+        _initialized.add(init_key)
     return fn(*args, **kwargs)
 
 
@@ -67,12 +67,13 @@ class RayExecutor(Executor):
             self._owns_connection = False
         self._task = ray.remote(_run)
         self._initializer, self._initargs = initializer, initargs
+        self._init_key = pickle.dumps((initializer, initargs))  # once here, not once per job
         self._closed = False
 
     def submit(self, fn: Callable, /, *args, **kwargs) -> Future:
         if self._closed:
             raise RuntimeError("cannot submit to a RayExecutor after shutdown")
-        ref = self._task.remote(self._initializer, self._initargs, fn, args, kwargs)
+        ref = self._task.remote(self._initializer, self._initargs, self._init_key, fn, args, kwargs)
         return ref.future()
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:

@@ -76,10 +76,10 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
 
 
-def quat_rotate(quat_wxyz: np.ndarray, vec: np.ndarray) -> np.ndarray:
+def quat_rotate(quat_wxyz, vec) -> np.ndarray:
     """(3,) `vec` rotated by the unit (w, x, y, z) quaternion: q (0, v) q*."""
-    w, *axis = quat_mul(quat_mul(quat_wxyz, np.array([0.0, *vec])), np.array([quat_wxyz[0], *(-np.asarray(quat_wxyz[1:]))]))
-    return np.array(axis)
+    w, x, y, z = (float(v) for v in quat_wxyz)
+    return quat_mul(quat_mul((w, x, y, z), (0.0, *vec)), (w, -x, -y, -z))[1:]
 
 
 def tube_axis(rotvec: np.ndarray) -> np.ndarray:

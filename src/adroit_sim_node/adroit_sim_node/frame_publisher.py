@@ -29,6 +29,25 @@ from adroit_sim_node.driver import (
 )
 
 
+def frame_messages(r: HandReading, stamp: int, touch: bool = True, mocap: bool = True,
+                   clock: bool = True) -> dict[str, object]:
+    """The messages of the frame `r` stamped `stamp` ns, by topic, in the order they go out:
+    /clock (if `clock`), joints, cylinders, tactile (if `touch`), motion capture (if `mocap`)."""
+    msgs: dict[str, object] = {}
+    if clock:
+        msgs[names.CLOCK] = Clock(clock=to_time_msg(stamp))
+    msgs[names.JOINT_STATES] = sensors.JOINTS.to_msg(stamp, position=r.q, velocity=r.qdot, effort=r.joint_effort)
+    msgs[names.CYLINDER_STATES] = sensors.CYLINDERS.to_msg(
+        stamp, position=r.pressure_kpa, velocity=r.pressure_rate_kpa_s, effort=r.tendon_force_n)
+    if touch:
+        msgs[names.TACTILE_STATES] = sensors.TACTILE.to_msg(stamp, effort=r.touch_n)
+    if mocap:
+        msgs[names.MOCAP_MARKERS] = sensors.markers_to_msg(stamp, r.markers)
+        msgs[names.MOCAP_OBJECT_POSE] = sensors.pose_to_msg(stamp, r.obj_pos, r.obj_quat_wxyz)
+        msgs[names.MOCAP_OBJECT_TWIST] = sensors.twist_to_msg(stamp, r.obj_linvel, r.obj_angvel)
+    return msgs
+
+
 class FramePublisher:
     """The sensor publishers of a sim node (see the module docstring)."""
 
@@ -44,6 +63,11 @@ class FramePublisher:
                            node.create_publisher(PoseStamped, names.MOCAP_OBJECT_POSE, profile),
                            node.create_publisher(TwistStamped, names.MOCAP_OBJECT_TWIST, profile))
         self._clock = node.create_publisher(Clock, names.CLOCK, qos.CLOCK) if lockstep else None
+        self._by_topic = {names.CLOCK: self._clock, names.JOINT_STATES: self.joints,
+                          names.CYLINDER_STATES: self._cylinders, names.TACTILE_STATES: self._tactile}
+        if self._mocap is not None:
+            self._by_topic.update(zip((names.MOCAP_MARKERS, names.MOCAP_OBJECT_POSE, names.MOCAP_OBJECT_TWIST),
+                                      self._mocap))
         self._node = node
         self._offset_stamps = not lockstep and caps.stamps == STAMPS_SIMULATION
         self._offset: int | None = None
@@ -70,16 +94,8 @@ class FramePublisher:
     def publish(self, r: HandReading) -> int:
         """Publish the frame `r` on every topic (and /clock in lockstep); returns its stamp, ns."""
         stamp = self.last_stamp = self._stamp(int(r.stamp_ns))
-        if self._clock is not None:
-            self._clock.publish(Clock(clock=to_time_msg(stamp)))
-        self.joints.publish(sensors.JOINTS.to_msg(stamp, position=r.q, velocity=r.qdot, effort=r.joint_effort))
-        self._cylinders.publish(sensors.CYLINDERS.to_msg(
-            stamp, position=r.pressure_kpa, velocity=r.pressure_rate_kpa_s, effort=r.tendon_force_n))
-        if self._tactile is not None:
-            self._tactile.publish(sensors.TACTILE.to_msg(stamp, effort=r.touch_n))
-        if self._mocap is not None:
-            markers, pose, twist = self._mocap
-            markers.publish(sensors.markers_to_msg(stamp, r.markers))
-            pose.publish(sensors.pose_to_msg(stamp, r.obj_pos, r.obj_quat_wxyz))
-            twist.publish(sensors.twist_to_msg(stamp, r.obj_linvel, r.obj_angvel))
+        msgs = frame_messages(r, stamp, touch=self._tactile is not None, mocap=self._mocap is not None,
+                              clock=self._clock is not None)
+        for topic, msg in msgs.items():
+            self._by_topic[topic].publish(msg)
         return stamp

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adroit_msgs_py.geometry import quat_mul
+from adroit_msgs_py.geometry import quat_mul, quat_rotate
 from adroit_msgs_py.layout import COUPLED_JOINTS, JOINT_LIMITS, JOINT_NAMES
 
 POSITIONING = "positioning"
@@ -105,12 +105,6 @@ def _product(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]:
 
 def _rot_x(angle_rad: float) -> tuple[float, ...]:
     return (math.cos(angle_rad / 2), math.sin(angle_rad / 2), 0.0, 0.0)
-
-
-def _rotate(quat: tuple[float, ...], vec: tuple[float, float, float]) -> tuple[float, float, float]:
-    """`vec` rotated by the unit quaternion `quat` (w, x, y, z)."""
-    w, *axis = _product(_product(quat, (0.0, *vec)), (quat[0], -quat[1], -quat[2], -quat[3]))
-    return tuple(float(v) for v in axis)
 
 
 _ROT_Z_180 = (0.0, 0.0, 0.0, 1.0)
@@ -249,7 +243,7 @@ def scene_config(name: str, gravity: str = GRAVITY_AGAINST, object_name: str = D
         # phalanges; a reset lets it settle. The floor (the table plane, hand contact off)
         # lies below the hand, so a dropped object lands there instead of falling without end.
         in_hand = (-0.005, -(_PROXIMAL_SURFACE_M + half_width + 0.002), ROTATION_OBJECT_ALONG_HAND_M)
-        obj = tuple(m + o for m, o in zip(mount, _rotate(ROTATION_MOUNT, in_hand)))
+        obj = tuple(float(m + o) for m, o in zip(mount, quat_rotate(ROTATION_MOUNT, in_hand)))
         return SceneConfig(name, gravity, mount, ROTATION_MOUNT, True, obj, True, True, "hook", object_name)
     # Pickup: the object lies on the table along x, under the fingers of the hand
     # in its zero pose.

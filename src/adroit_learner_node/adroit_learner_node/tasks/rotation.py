@@ -53,10 +53,10 @@ def hand_axes(yaw0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The rotation scene's "vertical" and "horizontal" axes in the world, unit (3,) each.
 
     The hand's, as in the paper's palm-up hand: the vertical is the palm's normal, out of the
-    palm (35 degrees from the world's, `ROTATION_TILT_DEG`), and the horizontal lies in the
-    palm's plane perpendicular to an object of heading `yaw0` (along the fingers for yaw 0).
+    palm (`ROTATION_TILT_DEG` from the world's), and the horizontal lies in the palm's plane
+    perpendicular to an object of heading `yaw0` (along the fingers for yaw 0).
     """
-    normal = geometry.quat_rotate(np.array(ROTATION_MOUNT), np.array([0.0, -1.0, 0.0]))  # the palm faces -y
+    normal = geometry.quat_rotate(ROTATION_MOUNT, (0.0, -1.0, 0.0))  # the palm faces the hand's -y
     along = np.array([math.cos(yaw0), math.sin(yaw0), 0.0])
     across = np.cross(normal, along)
     return normal, across / np.linalg.norm(across)

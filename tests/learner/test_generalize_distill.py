@@ -119,6 +119,19 @@ def test_training_is_deterministic_for_a_seed_and_reduces_validation_loss():
     assert a.input_dim == LAY.dim and a.hidden_sizes == (32, 32) and math.isfinite(report_a.best_val_loss)
 
 
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA GPU that torch can use")
+def test_training_on_the_gpu_is_deterministic_for_a_seed_and_lands_near_the_cpu():
+    samples = [sample(i) for i in range(12)]
+    config = ds.DistillConfig(SELECTOR_FULL_STATE, 2, 32, max_epochs=15, batch_size=32, seed=5)
+    a, report_a = ds.distill(samples, [steady_policy(0)] * 12, LAY, config, device="cuda")
+    b, report_b = ds.distill(samples, [steady_policy(0)] * 12, LAY, config, device="cuda")
+    for wa, wb in zip(a.weights, b.weights):
+        np.testing.assert_array_equal(wa, wb)
+    _, on_cpu = ds.distill(samples, [steady_policy(0)] * 12, LAY, config, device="cpu")
+    assert report_a.val_loss == report_b.val_loss
+    assert report_a.best_val_loss == pytest.approx(on_cpu.best_val_loss, rel=0.2)
+
+
 def test_early_stopping_keeps_the_best_epoch():
     samples = [sample(i) for i in range(6)]
     config = ds.DistillConfig(SELECTOR_PROPRIO, 2, 64, max_epochs=40, patience=2, batch_size=16,
@@ -126,6 +139,42 @@ def test_early_stopping_keeps_the_best_epoch():
     _, report = ds.distill(samples, [steady_policy(1)] * 6, LAY, config)
     assert report.best_val_loss == min(report.val_loss)
     assert len(report.val_loss) <= report.best_epoch + 1 + config.patience
+
+
+def test_the_cosine_schedule_decays_from_the_learning_rate_to_zero_and_the_constant_one_holds():
+    config = ds.DistillConfig(SELECTOR_PROPRIO, max_epochs=4, learning_rate=2e-3)
+    steps = ds._step_sizes(config, steps_per_epoch=5)
+    assert steps.shape == (20,) and steps[0] == 2e-3 and np.all(np.diff(steps) < 0) and 0 < steps[-1] < 2e-5
+    np.testing.assert_allclose(steps[10], 1e-3)  # half way down at half the updates
+    flat = ds._step_sizes(ds.DistillConfig(SELECTOR_PROPRIO, max_epochs=4, lr_schedule="constant"), 5)
+    np.testing.assert_array_equal(flat, np.full(20, config.learning_rate))
+
+
+def test_a_validation_loss_that_improves_too_little_does_not_reset_the_patience():
+    samples = [sample(i) for i in range(6)]
+    base = dict(selector=SELECTOR_PROPRIO, hidden_layers=2, width=64, max_epochs=40, patience=2, batch_size=16,
+                learning_rate=3e-4, lr_schedule="constant")
+    _, every = ds.distill(samples, [steady_policy(1)] * 6, LAY, ds.DistillConfig(**base))
+    _, enough = ds.distill(samples, [steady_policy(1)] * 6, LAY, ds.DistillConfig(**base, min_improvement=0.5))
+    assert len(enough.val_loss) < len(every.val_loss)
+    assert enough.val_loss == every.val_loss[:len(enough.val_loss)]  # the same run, stopped sooner
+    assert enough.best_val_loss == min(enough.val_loss)
+
+
+@pytest.mark.parametrize("change", [{"lr_schedule": "linear"}, {"min_improvement": 1.0},
+                                    {"min_improvement": -0.1}])
+def test_a_bad_training_recipe_is_refused(change):
+    with pytest.raises(ValueError, match="lr_schedule"):
+        ds.DistillConfig(SELECTOR_PROPRIO, **change)
+
+
+def test_training_on_a_device_torch_cannot_use_is_refused_naming_it():
+    with pytest.raises(ValueError, match="--device: expected one of auto, cpu, cuda"):
+        ds.resolve_device("tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="--device cuda: torch sees no CUDA GPU"):
+            ds.resolve_device("cuda")
+        assert ds.resolve_device("auto") == torch.device("cpu")
 
 
 def test_networks_learn_from_the_episodes_that_pick_the_tube_up_unless_fewer_than_two_do():

@@ -176,6 +176,19 @@ def test_nn_policy_matches_a_numpy_forward_pass(selector, layout, n_in):
     np.testing.assert_allclose(episode.mean(t, frame.x, frame.observations), h, atol=1e-12)
 
 
+@pytest.mark.parametrize("selector", ["full_state", "proprio_touch", "proprio", "proprio_touch+time", "proprio+time"])
+def test_features_of_stacked_frames_are_those_of_each_frame(selector):
+    rng = np.random.default_rng(4)
+    frames = [random_frame(rng, HAND_OBJECT) for _ in range(5)]
+    xs = np.stack([f.x for f in frames])
+    obs = {"tactile": np.stack([f.observations["tactile"] for f in frames])}
+    steps = np.arange(3, 8)
+    stacked = features(selector, HAND_OBJECT, xs, obs, steps)
+    one_by_one = [features(selector, HAND_OBJECT, f.x, f.observations, int(t)) for f, t in zip(frames, steps)]
+    assert stacked.shape == (5, feature_dim(selector, HAND_OBJECT))
+    np.testing.assert_array_equal(stacked, np.stack(one_by_one))
+
+
 def test_default_mlp_is_six_by_150_and_exports_to_a_payload():
     module = build_mlp(100, 40)
     assert [m.out_features for m in module if isinstance(m, torch.nn.Linear)] == [150] * 6 + [40]

@@ -63,14 +63,18 @@ def feature_dim(selector: str, layout: StateLayout) -> int:
 
 
 def features(selector: str, layout: StateLayout, x: np.ndarray, obs: Observations,
-             t: int | None = None) -> np.ndarray:
-    """The network input (feature_dim,) for state x (dx,), the frame's observations and, for a
-    `timed` selector, the control step t of the episode."""
+             t: int | np.ndarray | None = None) -> np.ndarray:
+    """The network input (..., feature_dim) for states x (..., dx), the frames' observations and, for a
+    `timed` selector, their control steps t (a scalar, or one per row of x).
+
+    One frame (x of shape (dx,)) gives one feature vector; a stack of frames (T, dx), with
+    observations and steps stacked the same way, gives all their features in one call.
+    """
     base = untimed(selector)
     if base == SELECTOR_FULL_STATE:
         parts = [x]
     else:
-        parts = [x[layout.slice(s)] for s in PROPRIO_SEGMENTS]
+        parts = [x[..., layout.slice(s)] for s in PROPRIO_SEGMENTS]
         if base == SELECTOR_PROPRIO_TOUCH:
             parts.append(obs[OBS_TACTILE])
         elif base != SELECTOR_PROPRIO:
@@ -78,8 +82,8 @@ def features(selector: str, layout: StateLayout, x: np.ndarray, obs: Observation
     if timed(selector):
         if t is None:
             raise ValueError(f"selector {selector!r}: the network takes the control step t; none given")
-        parts.append(np.array([float(t)]))
-    return np.concatenate(parts) if len(parts) > 1 else parts[0]
+        parts.append(np.broadcast_to(np.asarray(t, dtype=np.float64)[..., None], x.shape[:-1] + (1,)))
+    return np.concatenate(parts, axis=-1) if len(parts) > 1 else parts[0]
 
 
 def build_mlp(n_in: int, n_out: int, config: MLPConfig = MLPConfig(), seed: int = 0) -> nn.Sequential:

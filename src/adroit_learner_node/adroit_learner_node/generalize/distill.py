@@ -29,17 +29,24 @@ clip is the one the controller applies before the valves.
 
 Training: inputs normalized by the training split's mean and standard
 deviation (stored with the weights in the exported `NeuralNetworkPolicy`);
-mean-squared error, Adam; a held-out validation split of whole trajectories
-(adjacent steps of one trajectory are near copies, so a split by step would
-leak); early stopping on the validation loss, keeping the best epoch's weights.
-Deterministic for a seed: the split, the initialization and the batch order come
-from the seed, torch runs single-threaded with deterministic algorithms.
+mean-squared error, fused Adam with its step decayed along a cosine from
+`learning_rate` to 0 over `max_epochs`; a held-out validation split of whole
+trajectories (adjacent steps of one trajectory are near copies, so a split by
+step would leak); early stopping on the validation loss, keeping the best
+epoch's weights. The cosine is why a few epochs suffice: with the study's four
+augmented copies an epoch passes five times over each step, and a step that
+shrinks to 0 settles where a constant one keeps jumping between epochs
+(`bench/bench_distill.py` compares the two). Deterministic for a seed on each
+device: the split, the initialization and the batch order come from the seed
+(the order from a CPU generator, the same on every device), torch runs
+single-threaded with deterministic algorithms.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import os
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
 
@@ -63,6 +70,12 @@ MIN_INPUT_STD = 1e-6
 """Features whose training spread is below this (e.g. a touch sensor never touched) are scaled by 1."""
 
 
+LR_SCHEDULES = ("constant", "cosine")
+"""`DistillConfig.lr_schedule`: Adam's step size held, or decayed along a cosine to 0 over `max_epochs`."""
+DEVICES = ("auto", "cpu", "cuda")
+"""Where a network trains (`train`'s `device`): "auto" is a GPU when torch sees one, else the CPU."""
+
+
 @dataclass(frozen=True)
 class DistillConfig:
     """How to train one network.
@@ -70,10 +83,13 @@ class DistillConfig:
     Attributes:
         selector: network inputs, one of `adroit_msgs_py.policy_payloads.SELECTORS`.
         hidden_layers, width: architecture (paper: 6 x 150 ReLU).
-        max_epochs: upper bound on passes over the training split.
+        max_epochs: upper bound on passes over the training split (and the cosine's length).
         patience: stop after this many epochs without a better validation loss.
+        min_improvement: a validation loss counts as better only when it is below the best by
+            more than this fraction of it (0: any decrease counts).
         batch_size: steps per Adam update.
-        learning_rate: Adam step size.
+        learning_rate: Adam step size (the schedule's start).
+        lr_schedule: one of `LR_SCHEDULES`.
         weight_decay: L2 penalty of Adam.
         val_fraction: share of the trajectories held out for validation.
         seed: seed of the split, the initialization, the batch order and the augmentation.
@@ -85,10 +101,12 @@ class DistillConfig:
     selector: str
     hidden_layers: int = 6
     width: int = 150
-    max_epochs: int = 60
-    patience: int = 8
+    max_epochs: int = 6
+    patience: int = 3
+    min_improvement: float = 0.0
     batch_size: int = 256
-    learning_rate: float = 1e-3
+    learning_rate: float = 2e-3
+    lr_schedule: str = "cosine"
     weight_decay: float = 0.0
     val_fraction: float = 0.15
     seed: int = 0
@@ -105,6 +123,8 @@ class DistillConfig:
             raise ValueError(f"learning_rate > 0, weight_decay >= 0, 0 < val_fraction < 1 expected, got {self}")
         if not (0 <= self.augment <= 100 and math.isfinite(self.augment_scale) and self.augment_scale >= 0):
             raise ValueError(f"augment in 0..100 and a finite augment_scale >= 0 expected, got {self}")
+        if self.lr_schedule not in LR_SCHEDULES or not 0 <= self.min_improvement < 1:
+            raise ValueError(f"lr_schedule in {LR_SCHEDULES} and 0 <= min_improvement < 1 expected, got {self}")
 
     @property
     def mlp(self) -> MLPConfig:
@@ -153,10 +173,9 @@ class TrainReport:
 def sample_features(selector: str, layout: StateLayout, sample: Sample) -> np.ndarray:
     """(T, n_in) network inputs of a sample's steps 0..T-1 (the frames its actions answered; a `timed`
     selector's last column is the step t)."""
-    obs = sample.observations
-    rows = [features(selector, layout, sample.states[t], {OBS_TACTILE: obs[OBS_TACTILE][t]} if OBS_TACTILE in obs
-                     else {}, t) for t in range(sample.horizon)]
-    return np.asarray(rows, dtype=np.float64)
+    T, obs = sample.horizon, sample.observations
+    frames = {OBS_TACTILE: obs[OBS_TACTILE][:T]} if OBS_TACTILE in obs else {}
+    return np.asarray(features(selector, layout, sample.states[:T], frames, np.arange(T)), dtype=np.float64)
 
 
 def mean_actions(policy: LinearGaussianPolicy, states: np.ndarray) -> np.ndarray:
@@ -240,9 +259,25 @@ def normalization(inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.where(std < MIN_INPUT_STD, 1.0, std)
 
 
+def resolve_device(device: str) -> torch.device:
+    """The torch device of `device` (`DEVICES`); "cuda" without a GPU torch can use is refused."""
+    if device not in DEVICES:
+        raise ValueError(f"--device: expected one of {', '.join(DEVICES)}, got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: torch sees no CUDA GPU here (torch.cuda.is_available() is False)")
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    return torch.device(device)
+
+
 @contextlib.contextmanager
 def deterministic_torch(seed: int) -> Iterator[torch.Generator]:
-    """Single-threaded, deterministic torch with a seeded generator; restores the caller's settings."""
+    """Single-threaded, deterministic torch with a seeded generator; restores the caller's settings.
+
+    The generator is a CPU one on every device, so the batch order does not depend on the device.
+    """
+    # cuBLAS is deterministic only with a fixed workspace; it reads the variable when it starts.
+    os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
     threads, det = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
@@ -257,56 +292,74 @@ def deterministic_torch(seed: int) -> Iterator[torch.Generator]:
 def _loss(module: nn.Module, x: torch.Tensor, y: torch.Tensor, batch: int = 8192) -> float:
     """Mean-squared error of `module` on (x, y), evaluated in chunks without gradients."""
     with torch.no_grad():
-        total = sum(float(((module(x[i:i + batch]) - y[i:i + batch]) ** 2).sum()) for i in range(0, len(x), batch))
-    return total / (len(x) * y.shape[1])
+        total = sum(((module(x[i:i + batch]) - y[i:i + batch]) ** 2).sum() for i in range(0, len(x), batch))
+    return float(total) / (len(x) * y.shape[1])
+
+
+def _step_sizes(config: DistillConfig, steps_per_epoch: int) -> np.ndarray:
+    """Adam's step size at every update of `max_epochs` epochs."""
+    total = config.max_epochs * steps_per_epoch
+    if config.lr_schedule == "constant":
+        return np.full(total, config.learning_rate)
+    return config.learning_rate * 0.5 * (1.0 + np.cos(np.pi * np.arange(total) / total))
 
 
 def _epoch(module: nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor,
-           batch: int, gen: torch.Generator) -> float:
-    """One pass over (x, y) in a seeded random order; returns the mean batch loss."""
-    order = torch.randperm(len(x), generator=gen)
+           batch: int, gen: torch.Generator, step_sizes: np.ndarray) -> float:
+    """One pass over (x, y) in a seeded random order, one step size per update; the mean batch loss."""
+    order = torch.randperm(len(x), generator=gen).to(x.device)
     losses = []
-    for i in range(0, len(x), batch):
+    for step, i in enumerate(range(0, len(x), batch)):
         idx = order[i:i + batch]
+        for group in opt.param_groups:
+            group["lr"] = float(step_sizes[step])
         opt.zero_grad()
         loss = ((module(x[idx]) - y[idx]) ** 2).mean()
         loss.backward()
         opt.step()
-        losses.append(float(loss.detach()))
-    return float(np.mean(losses))
+        losses.append(loss.detach())
+    return float(torch.stack(losses).mean())
 
 
-def train(data: Dataset, config: DistillConfig) -> tuple[nn.Sequential, np.ndarray, np.ndarray, TrainReport]:
-    """Fit an MLP to `data`; returns (float64 module with the best weights, input mean, input std, report)."""
+def train(data: Dataset, config: DistillConfig, device: str = "cpu"
+          ) -> tuple[nn.Sequential, np.ndarray, np.ndarray, TrainReport]:
+    """Fit an MLP to `data` on `device` (`DEVICES`); returns (float64 CPU module with the best weights,
+    input mean, input std, report). The result is deterministic for a seed on each device."""
+    where = resolve_device(device)
     train_mask, val_mask = split_groups(data.groups, config.val_fraction, config.seed)
     mean, std = normalization(data.inputs[train_mask])
     z = torch.from_numpy(((data.inputs - mean) / std).astype(np.float32))
     y = torch.from_numpy(data.targets.astype(np.float32))
-    xt, yt, xv, yv = z[train_mask], y[train_mask], z[val_mask], y[val_mask]
+    xt, yt, xv, yv = (a.to(where) for a in (z[train_mask], y[train_mask], z[val_mask], y[val_mask]))
+    steps_per_epoch = math.ceil(len(xt) / config.batch_size)
+    step_sizes = _step_sizes(config, steps_per_epoch).reshape(config.max_epochs, steps_per_epoch)
     with deterministic_torch(config.seed) as gen:
-        module = build_mlp(z.shape[1], y.shape[1], config.mlp, seed=config.seed).float()
-        opt = torch.optim.Adam(module.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+        module = build_mlp(z.shape[1], y.shape[1], config.mlp, seed=config.seed).float().to(where)
+        opt = torch.optim.Adam(module.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay,
+                               fused=True)
         initial = _loss(module, xv, yv)
-        best, best_state, train_hist, val_hist = math.inf, None, [], []
+        best, best_epoch, best_state, train_hist, val_hist = math.inf, 0, None, [], []
         for epoch in range(config.max_epochs):
-            train_hist.append(_epoch(module, opt, xt, yt, config.batch_size, gen))
+            train_hist.append(_epoch(module, opt, xt, yt, config.batch_size, gen, step_sizes[epoch]))
             val_hist.append(_loss(module, xv, yv))
             if val_hist[-1] < best:
-                best, best_state = val_hist[-1], {k: v.clone() for k, v in module.state_dict().items()}
-            elif epoch - int(np.argmin(val_hist)) >= config.patience:
+                if val_hist[-1] < best * (1.0 - config.min_improvement):
+                    best_epoch = epoch  # patience counts from the last epoch that improved enough
+                best, best_state = val_hist[-1], {k: v.detach().clone() for k, v in module.state_dict().items()}
+            if epoch - best_epoch >= config.patience:
                 break
         module.load_state_dict(best_state)
     report = TrainReport(tuple(train_hist), tuple(val_hist), int(np.argmin(val_hist)), initial,
                          int(train_mask.sum()), int(val_mask.sum()), config)
-    return module.double(), mean, std, report
+    return module.cpu().double(), mean, std, report
 
 
 def distill(samples: Sequence[Sample], policies: Sequence[LinearGaussianPolicy], layout: StateLayout,
-            config: DistillConfig) -> tuple[NeuralNetworkPolicy, TrainReport]:
-    """Train a network on the local policies' mean actions and export it as a payload."""
+            config: DistillConfig, device: str = "cpu") -> tuple[NeuralNetworkPolicy, TrainReport]:
+    """Train a network on `device` on the local policies' mean actions and export it as a payload."""
     data = build_dataset(samples, policies, layout, config.selector)
     data = augment_dataset(data, samples, policies, layout, config.augment, config.augment_scale, config.seed)
-    module, mean, std, report = train(data, config)
+    module, mean, std, report = train(data, config, device)
     return policy_from_module(module, mean, std, config.selector), report
 
 

@@ -34,7 +34,7 @@ from adroit_learner_node.algorithm.config import TrajOptConfig
 from adroit_learner_node.demo.operator import demonstrate
 from adroit_learner_node.demo.replay import replay_policy
 from adroit_learner_node.generalize import trials as tr
-from adroit_learner_node.generalize.distill import distill, ensemble
+from adroit_learner_node.generalize.distill import distill, ensemble, resolve_device
 from adroit_learner_node.generalize.figures import rate
 from adroit_learner_node.generalize.plan import Evaluation, NEAREST_NEIGHBOR, StudyPlan
 from adroit_learner_node.inprocess import InProcessSampleSource
@@ -45,7 +45,7 @@ from adroit_learner_node.tasks import make_task, pickup, task_config
 from adroit_policy_node.episode import OBS_TACTILE
 from adroit_policy_node.policy_files import load_policy, save_policy
 
-WORK_UNITS = {"demo": 2.0, "iteration": 8.0, "network": 600.0, "episode": 1.0}
+WORK_UNITS = {"demo": 2.0, "iteration": 8.0, "network": 110.0, "episode": 1.0}
 """Progress units of each kind of work: its core-seconds over an evaluation episode's (about 0.36 s)."""
 
 
@@ -108,6 +108,7 @@ class TrainJob:
     policy: Path
     report: Path
     network_samples: str = "all"
+    device: str = "cpu"
 
 
 def demo_job(job: DemoJob) -> Path:
@@ -151,19 +152,26 @@ def start_job(job: LearnJob) -> Path:
     return job.start
 
 
-def train_job(job: TrainJob) -> Path:
-    """Distill one network from the sample files; write its policy and training record."""
-    threadpoolctl.threadpool_limits(1)
+def training_data(data: tuple[tuple[Path, Path], ...], network_samples: str) -> tuple[list, list, int]:
+    """(samples, the local policy that ran each, episodes available) that a network learns from:
+    the (samples file, local policy file) pairs `data`, chosen by `network_samples`."""
     samples, policies = [], []
-    for sample_file, local_file in job.data:
+    for sample_file, local_file in data:
         local = load_policy(local_file)
         for s in load_samples(sample_file):
             samples.append(s)
             policies.append(local)
-    chosen = select_samples(samples, job.network_samples)
-    policy, report = distill([samples[i] for i in chosen], [policies[i] for i in chosen], HAND_OBJECT, job.config)
-    record = {**report.to_dict(), "episodes_available": len(samples), "episodes_used": len(chosen),
-              "network_samples": job.network_samples}
+    chosen = select_samples(samples, network_samples)
+    return [samples[i] for i in chosen], [policies[i] for i in chosen], len(samples)
+
+
+def train_job(job: TrainJob) -> Path:
+    """Distill one network from the sample files; write its policy and training record."""
+    threadpoolctl.threadpool_limits(1)
+    samples, policies, available = training_data(job.data, job.network_samples)
+    policy, report = distill(samples, policies, HAND_OBJECT, job.config, job.device)
+    record = {**report.to_dict(), "episodes_available": available, "episodes_used": len(samples),
+              "network_samples": job.network_samples, "device": str(resolve_device(job.device))}
     atomic_write_text(job.report, json.dumps(record, indent=1, default=str) + "\n")
     atomic_policy(job.policy, policy)
     return job.policy
@@ -262,7 +270,8 @@ def network_data(plan: StudyPlan, pool: tr.TrialPool, progress: Progress) -> Non
 def networks(plan: StudyPlan, pool: tr.TrialPool, progress: Progress) -> None:
     s = plan.s
     data = tuple((plan.path(i, "samples.npz"), plan.path(i, "local.npz")) for i in range(s.conditions))
-    jobs = [TrainJob(data, plan.distill_config(n, j), *plan.candidate(n.name, j), network_samples=s.network_samples)
+    jobs = [TrainJob(data, plan.distill_config(n, j), *plan.candidate(n.name, j), network_samples=s.network_samples,
+                     device=s.device)
             for n in s.networks for j in range(s.trainings)]
     pending = [j for j in jobs if not (j.policy.exists() and j.report.exists())]
     progress.advance(units("network", len(jobs) - len(pending)))

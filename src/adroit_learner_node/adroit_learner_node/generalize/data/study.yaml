@@ -43,8 +43,8 @@ nn_select_trials: 30
 nn_ensemble: 3
 # The networks also take the episode's control step (false: time-invariant, as the paper's).
 nn_time: true
-# Bound on training epochs (early stopping on the validation loss decides within it).
-max_epochs: 60
+# Training epochs: the step size decays along a cosine over them (early stopping may end sooner).
+max_epochs: 6
 
 # Episode length in control steps (null: the demonstration's), and the initial-state noise of
 # every trial and of the caveat study (fractions of each variable's range).

@@ -13,7 +13,10 @@
 3. NN policy (6 x 150 ReLU, full state) inference time per tick.
 
 With ``--contention N`` the realtime episodes run again beside N busy processes that this script
-starts and stops itself (a pure-Python spin each, as other work on a shared control PC would be).
+starts and stops itself (a pure-Python spin each, as other work on a shared control PC would be):
+phase-locked once per realtime setting of the nodes (`REALTIME_MODES`: none, SCHED_FIFO, a core
+each, collection between ticks, all three), then free-running. Idle, the phase-locked episode
+also runs under SCHED_FIFO, and the lockstep graph under all three settings.
 
 Usage: source env.sh && python bench/bench_policy.py [--realtime-s 20] [--contention 2]
 """
@@ -21,6 +24,7 @@ Usage: source env.sh && python bench/bench_policy.py [--realtime-s 20] [--conten
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -32,7 +36,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO / "tests"), str(REPO / "tests" / "policy")]
 
 import rosgraph  # noqa: E402
-from adroit_msgs_py import names, qos, sensors  # noqa: E402
+from adroit_msgs_py import names, qos, realtime, sensors  # noqa: E402
 from adroit_msgs_py.layout import HAND, HAND_OBJECT  # noqa: E402
 from adroit_msgs_py.stamps import from_time_msg  # noqa: E402
 from adroit_policy_node.factory import build_controller  # noqa: E402
@@ -52,17 +56,54 @@ def node_status(ros, diagnostics) -> dict:
     return latest_status(diagnostics, "/adroit/policy")
 
 
-def bench_realtime(duration_s: float, sync: bool = True) -> None:
+FIFO = {realtime.PARAM_PRIORITY: 50}
+GC = {realtime.PARAM_GC: realtime.GC_BETWEEN_TICKS}
+REALTIME_MODES = {
+    "as started": ({}, {}),
+    "SCHED_FIFO 50": (FIFO, FIFO),
+    "cores: sim 0, controller 1": ({realtime.PARAM_CPUS: [0]}, {realtime.PARAM_CPUS: [1]}),
+    "gc between ticks": (GC, GC),
+    "all three": ({**FIFO, **GC, realtime.PARAM_CPUS: [0]}, {**FIFO, **GC, realtime.PARAM_CPUS: [1]}),
+}
+"""The realtime settings (`adroit_msgs_py.realtime`) of (the sim, the controller), one by one."""
+
+
+@contextlib.contextmanager
+def measuring_priority(priority: int):
+    """This process (the listener that times the commands) at the nodes' priority while they run:
+    a listener starved by the busy processes would time its own delays, not the nodes'."""
+    settings = realtime.RealtimeSettings(priority=priority)
+    if priority:
+        settings.apply()
+    try:
+        yield
+    finally:
+        if priority:
+            for tid in os.listdir("/proc/self/task"):
+                with contextlib.suppress(OSError):
+                    os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+
+
+def bench_realtime(duration_s: float, sync: bool = True, mode: str = "as started") -> None:
+    """One realtime episode of the sim and controller nodes with the realtime.* parameters of
+    `REALTIME_MODES[mode]`, timed by a listener in this process."""
+    sim_settings, policy_settings = REALTIME_MODES[mode]
+    domain = module_domain_id()
+    procs = [rosgraph.NodeProcess("adroit_sim_node", "sim", domain, params={"timing": "realtime", **sim_settings}),
+             rosgraph.NodeProcess("adroit_policy_node", "policy", domain, params={
+                 "timing": "realtime", "state_layout": "hand", "episode.ticks": int(duration_s * 20),
+                 "episode.noise_scale": 0.0, "max_sensor_age_s": 0.5, "sync_to_frames": sync, **policy_settings})]
+    with measuring_priority(policy_settings.get(realtime.PARAM_PRIORITY, 0)):
+        measured = _realtime_episode(domain, procs, duration_s)
+    report_realtime(*measured, sync)
+
+
+def _realtime_episode(domain: int, procs: list, duration_s: float):
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
-    domain = module_domain_id()
-    procs = [rosgraph.NodeProcess("adroit_sim_node", "sim", domain, params={"timing": "realtime"}),
-             rosgraph.NodeProcess("adroit_policy_node", "policy", domain, params={
-                 "timing": "realtime", "state_layout": "hand", "episode.ticks": int(duration_s * 20),
-                 "episode.noise_scale": 0.0, "max_sensor_age_s": 0.5, "sync_to_frames": sync})]
     ros = rosgraph.TestNode(domain)
     joint_times: list[tuple[float, int]] = []
     command_times: list[float] = []
@@ -79,6 +120,9 @@ def bench_realtime(duration_s: float, sync: bool = True) -> None:
         assert rosgraph.wait_for(lambda: get_param(ros, "policy", names.PARAM_POLICY_VERSION) == 1, 30)
         call(ros, Trigger, names.RESET, Trigger.Request())
         time.sleep(1.5)
+        # Beside busy processes, DDS can take seconds to match the sim's topics to the controller:
+        # start the episode once the controller's status no longer says its sensors are stale.
+        assert rosgraph.wait_for(lambda: "stale" not in node_status(ros, diagnostics)["_message"], 60)
         before = node_status(ros, diagnostics)
         joint_times.clear()
         command_times.clear()
@@ -91,7 +135,7 @@ def bench_realtime(duration_s: float, sync: bool = True) -> None:
         ros.close()
         for p in procs:
             p.stop()
-    report_realtime(ok, summary, joint_times, command_times, status, sync)
+    return ok, summary, joint_times, command_times, status
 
 
 def report_realtime(ok, summary, joint_times, command_times, status, sync) -> None:
@@ -103,8 +147,8 @@ def report_realtime(ok, summary, joint_times, command_times, status, sync) -> No
         i = np.searchsorted(stamps[:, 0], tc) - 1
         if i >= 0:
             latency.append(tc - stamps[i, 1] / 1e9)
-    mode = "ticks phase-locked to frames" if sync else "free-running timer"
-    print(f"realtime episode ({mode}): ok={ok} ticks={summary['ticks']} fault={summary['fault']}")
+    kind = "ticks phase-locked to frames" if sync else "free-running timer"
+    print(f"realtime episode ({kind}): ok={ok} ticks={summary['ticks']} fault={summary['fault']}")
     print(f"  achieved rate            {(len(t) - 1) / (t[-1] - t[0]):.3f} Hz over {t[-1] - t[0]:.1f} s "
           f"({len(t)} commands)")
     print(f"  period p50 / p99         {pct(periods)}")
@@ -115,19 +159,23 @@ def report_realtime(ok, summary, joint_times, command_times, status, sync) -> No
     print(f"  node: tick compute p50/p99 {status.get('compute_p50_ms')} / {status.get('compute_p99_ms')} ms, "
           f"data age at tick p50/p99 {status.get('age_p50_ms')} / {status.get('age_p99_ms')} ms, "
           f"timer period p50/p99 {status.get('period_p50_ms')} / {status.get('period_p99_ms')} ms")
+    print(f"  node's realtime settings: {status.get('realtime')}")
 
 
-def lockstep_graph_episodes(ticks: int, episodes: int) -> tuple[list[float], dict]:
+def lockstep_graph_episodes(ticks: int, episodes: int, mode: str = "as started") -> tuple[list[float], dict]:
     """Lockstep rotation episodes (a random linear-Gaussian policy) through a real sim node and
-    controller node: each episode's wall time, s, and the controller's last /diagnostics status."""
+    controller node, with the realtime.* parameters of `REALTIME_MODES[mode]`: each episode's
+    wall time, s, and the controller's last /diagnostics status."""
+    sim_settings, policy_settings = REALTIME_MODES[mode]
     from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
     domain = module_domain_id()
-    procs = [rosgraph.NodeProcess("adroit_sim_node", "sim", domain, params={"timing": "lockstep", "scene": "rotation"}),
+    procs = [rosgraph.NodeProcess("adroit_sim_node", "sim", domain, params={
+                 "timing": "lockstep", "scene": "rotation", **sim_settings}),
              rosgraph.NodeProcess("adroit_policy_node", "policy", domain, params={
-                 "timing": "lockstep", "state_layout": "hand_object", "episode.ticks": ticks})]
+                 "timing": "lockstep", "state_layout": "hand_object", "episode.ticks": ticks, **policy_settings})]
     ros = rosgraph.TestNode(domain)
     diagnostics = ros.collect(DiagnosticArray, names.DIAGNOSTICS, qos.DIAGNOSTICS)
     try:
@@ -149,10 +197,11 @@ def lockstep_graph_episodes(ticks: int, episodes: int) -> tuple[list[float], dic
     return walls, status
 
 
-def bench_lockstep_graph(ticks: int = 100, episodes: int = 5) -> None:
-    walls, status = lockstep_graph_episodes(ticks, episodes)
+def bench_lockstep_graph(ticks: int = 100, episodes: int = 5, mode: str = "as started") -> None:
+    with measuring_priority(REALTIME_MODES[mode][1].get(realtime.PARAM_PRIORITY, 0)):
+        walls, status = lockstep_graph_episodes(ticks, episodes, mode)
     wall = float(np.median(walls))
-    print(f"lockstep graph (rotation, dx=100, du=40, T={ticks}): {ticks / wall:.0f} ticks/s, "
+    print(f"lockstep graph (rotation, dx=100, du=40, T={ticks}), realtime settings {mode}: {ticks / wall:.0f} ticks/s, "
           f"episode {wall:.3f} s = {ticks * 0.05 / wall:.1f}x real time (median of {episodes})")
     print(f"  node per-frame overhead p50/p99 {status.get('compute_p50_ms')} / {status.get('compute_p99_ms')} ms "
           f"(last message of a frame in -> command published)")
@@ -230,19 +279,22 @@ def main() -> None:
     bench_nn()
     bench_lockstep_inprocess()
     bench_lockstep_graph()
+    bench_lockstep_graph(mode="all three")
     bench_realtime(args.realtime_s, sync=True)
+    bench_realtime(args.realtime_s, sync=True, mode="SCHED_FIFO 50")
     bench_realtime(args.realtime_s, sync=False)  # side by side: what the phase lock removes
     if args.contention > 0:
         busy = busy_processes(args.contention)
         try:
             print(f"== beside {args.contention} busy processes")
-            bench_realtime(args.realtime_s, sync=True)
+            for mode in REALTIME_MODES:
+                print(f"-- realtime settings: {mode}")
+                bench_realtime(args.realtime_s, sync=True, mode=mode)
             bench_realtime(args.realtime_s, sync=False)
         finally:
             for proc in busy:
                 proc.kill()
                 proc.wait()
-
 
 if __name__ == "__main__":
     with recorded("bench_policy"):

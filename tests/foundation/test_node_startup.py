@@ -60,6 +60,9 @@ def _cases(files: dict[str, str]) -> dict[str, tuple[tuple[str, str], dict, str]
         "sim_state_range": (SIM, {"supply_pressure_kpa": 5000, "driver": "mock"}, "supply_pressure_kpa"),
         "sim_pneumatics_model": (SIM, {"pneumatics_model": "adiabatic", "driver": "mock"}, "pneumatics_model"),
         "sim_use_sim_time_realtime": (SIM, {"use_sim_time": True, "driver": "mock"}, "use_sim_time"),
+        "policy_realtime_priority": (POLICY, {"realtime.priority": 100}, "realtime.priority"),
+        "sim_realtime_cpus": (SIM, {"realtime.cpus": [0, 64], "driver": "mock"}, "realtime.cpus"),
+        "policy_realtime_gc": (POLICY, {"realtime.gc": "never"}, "realtime.gc"),
         "teleop_timing": (TELEOP, {"timing": "bogus"}, "timing"),
         "operator_timing": (OPERATOR, {"timing": "bogus"}, "timing"),
         "operator_rate": (OPERATOR, {"rate_hz": 0}, "rate_hz"),
@@ -106,7 +109,9 @@ def test_the_reasons_say_what_is_wrong(started):
     procs = started[0]
     for case, words in {"policy_file_missing": "no such file", "policy_file_wrong_layout": "88",
                         "policy_state_layout": "unknown state layout", "sim_state_range": "out of range",
-                        "policy_rate_string": "expected a double", "sim_use_sim_time_realtime": "realtime"}.items():
+                        "policy_rate_string": "expected a double", "sim_use_sim_time_realtime": "realtime",
+                        "policy_realtime_priority": "0 (normal) .. 99", "sim_realtime_cpus": "no core [64]",
+                        "policy_realtime_gc": "python, between_ticks"}.items():
         proc = procs[case][0]
         assert wait_for(lambda proc=proc: not proc.alive(), 60)
         assert words in proc.log(), (case, proc.log())

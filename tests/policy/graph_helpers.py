@@ -27,7 +27,18 @@ def module_domain_id() -> int:
     return allocate_module_domain_id()
 
 
-_clients: dict[tuple[int, str], object] = {}
+_clients: dict[tuple[int, str], tuple[object, object]] = {}
+
+
+def _client(ros_node, name: str, create):
+    """The client `create(rclpy node)` makes for `name`, made once per test node.
+
+    The cache keeps the rclpy node beside its client: a closed test node's id can be
+    reused by a new one, whose calls must not go to the old node's client."""
+    key = (id(ros_node), name)
+    if key not in _clients or _clients[key][0] is not ros_node.node:
+        _clients[key] = (ros_node.node, create(ros_node.node))
+    return _clients[key][1]
 
 
 def call(ros_node, srv_type, name: str, request, timeout: float = 30.0):
@@ -36,11 +47,12 @@ def call(ros_node, srv_type, name: str, request, timeout: float = 30.0):
     A client created just before its first request can lose the response while
     discovery is still matching it; polling loops therefore reuse their client.
     """
-    key = (id(ros_node), name)
-    if key not in _clients:
-        _clients[key] = ros_node.node.create_client(srv_type, name)
-        assert _clients[key].wait_for_service(timeout_sec=timeout), f"service {name} not available"
-    future = _clients[key].call_async(request)
+    def create(node):
+        client = node.create_client(srv_type, name)
+        assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
+        return client
+
+    future = _client(ros_node, name, create).call_async(request)
     assert wait_for(future.done, timeout), f"service {name} did not answer in {timeout} s"
     return future.result()
 
@@ -58,11 +70,12 @@ def get_param(ros_node, node_name: str, name: str):
 
 
 def _episode_client(ros_node):
-    key = (id(ros_node), "action:" + names.RUN_EPISODE)
-    if key not in _clients:
-        _clients[key] = episode_client(ros_node.node)
-        assert _clients[key].wait_for_server(timeout_sec=20.0), f"action {names.RUN_EPISODE} not available"
-    return _clients[key]
+    def create(node):
+        client = episode_client(node)
+        assert client.wait_for_server(timeout_sec=20.0), f"action {names.RUN_EPISODE} not available"
+        return client
+
+    return _client(ros_node, "action:" + names.RUN_EPISODE, create)
 
 
 def run_episode(ros_node, timeout: float = 60.0, policy_version: int = -1) -> tuple[bool, dict]:

@@ -73,7 +73,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from adroit_msgs_py import names, qos, sensors
+from adroit_msgs_py import names, qos, realtime, sensors
 from adroit_policy_node.controller import KIND_NEURAL_NETWORK, Controller
 from adroit_policy_node.episode import FRESH_SEED, INT_MAX, episode_config
 from adroit_policy_node.episode_action import EpisodeActionServer
@@ -175,6 +175,8 @@ class PolicyNode(AdroitNode):
             vent_after_s=lambda: self.get_parameter(PARAM_VENT_AFTER).value)
         self._wire()
         self._load_policy_file()
+        # Last: DDS's threads exist now, and the settings reach them too.
+        self._realtime = realtime.declare(self)
         self.get_logger().info(
             f"controller ready: timing={self.timing}, layout={self.layout.name} ({self.layout.dim}), "
             f"streams={list(self._session.streams)}")
@@ -280,6 +282,7 @@ class PolicyNode(AdroitNode):
     # ----------------------------------------------------- session callbacks
     def _publish_command(self, u) -> None:
         self._commands.publish(sensors.valves_to_msg(u))  # ValueError on non-finite values: not sent
+        self._realtime.after_tick()
 
     def _publish_sample(self, sample: Sample) -> None:
         self._samples.publish(sample.to_msg())
@@ -382,7 +385,8 @@ class PolicyNode(AdroitNode):
         array.status = [DiagnosticStatus(
             level=DIAGNOSTIC_LEVELS[status.level],
             name=self.get_fully_qualified_name(), hardware_id="adroit_controller", message=status.message,
-            values=[KeyValue(key=k, value=v) for k, v in status.values.items()])]
+            values=[KeyValue(key=k, value=v)
+                    for k, v in {**status.values, "realtime": self._realtime.describe()}.items()])]
         self._diagnostics.publish(array)
 
 

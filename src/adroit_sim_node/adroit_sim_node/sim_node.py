@@ -42,7 +42,7 @@ from rclpy.task import Future
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from adroit_msgs_py import names, qos, sensors
+from adroit_msgs_py import names, qos, realtime, sensors
 from adroit_sim_node import scenes
 from adroit_sim_node.driver import (
     ConfigurationError,
@@ -103,6 +103,8 @@ class SimNode(AdroitNode):
         self._start_driver()
         self._last_command = time.monotonic()
         self._create_interfaces()
+        # Last: DDS's threads and the driver's worker exist now, and the settings reach them too.
+        self._realtime = realtime.declare(self)
         self.get_logger().info(
             f"driver {self.driver.name!r} (measures {sorted(self.caps.measures)}, reset "
             f"{'by driver' if self.caps.can_reset else 'by homing'}), scene "
@@ -429,7 +431,9 @@ class SimNode(AdroitNode):
     def _publish_frame(self, r: HandReading) -> int:
         """Publish every measured sensor topic with one stamp (and /clock in lockstep); returns the stamp."""
         self.counters.frames += 1
-        return self._frames.publish(r)
+        stamp = self._frames.publish(r)
+        self._realtime.after_tick()
+        return stamp
 
     def _report_event(self, message: str, level: int = DiagnosticStatus.WARN) -> None:
         self._event, self._event_level, self._event_at = message, level, time.monotonic()
@@ -470,7 +474,8 @@ class SimNode(AdroitNode):
         values.update(driver_faults=str(self.health.faults), driver_fault=str(self.health.faulted).lower(),
                       last_event=self._event, timing=self.timing, vented=str(self._vented).lower(),
                       resetting=str(self._resetting).lower(), scene=self.params.value(names.PARAM_SCENE),
-                      measures=",".join(sorted(self.caps.measures)), can_reset=str(self.caps.can_reset).lower())
+                      measures=",".join(sorted(self.caps.measures)), can_reset=str(self.caps.can_reset).lower(),
+                      realtime=self._realtime.describe())
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

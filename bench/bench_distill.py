@@ -1,6 +1,6 @@
 """Network training (distillation): time and validation loss of the shipped recipe beside a reference one.
 
-    python bench/bench_distill.py --study DIR [--networks nn_blind_touch ...] [--trials 30]
+    python bench/bench_distill.py --study DIR [--networks nn_blind_touch ...] [--trials 100]
                                   [--device auto|cpu|cuda] [--workers W]
 
 DIR is a generalization study (`adroit generalize --out DIR`) whose first three stages are done:
@@ -72,7 +72,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--study", type=Path, required=True, metavar="DIR")
     parser.add_argument("--networks", nargs="+", default=["nn_blind_touch"])
-    parser.add_argument("--trials", type=int, default=30, help="closed-loop trials per network")
+    parser.add_argument("--trials", type=int, default=100, help="closed-loop trials per network")
     parser.add_argument("--device", choices=ds.DEVICES, default="auto", help="where the GPU column trains")
     parser.add_argument("--workers", type=int, default=tr.default_workers())
     args = parser.parse_args()

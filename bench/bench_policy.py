@@ -79,9 +79,7 @@ def measuring_priority(priority: int):
         yield
     finally:
         if priority:
-            for tid in os.listdir("/proc/self/task"):
-                with contextlib.suppress(OSError):
-                    os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+            realtime.normal_scheduler()
 
 
 def bench_realtime(duration_s: float, sync: bool = True, mode: str = "as started") -> None:

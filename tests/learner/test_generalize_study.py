@@ -284,7 +284,8 @@ def test_a_bad_setting_is_refused_by_name_before_anything_is_written(tmp_path, c
 
 
 @pytest.mark.parametrize("key, value", [("max_epochs", "0"), ("horizon", "0"), ("nn_ensemble", "0"), ("videos", "5"),
-                                        ("conditions", "ten"), ("networks[1].width", "0")])
+                                        ("conditions", "ten"), ("networks[1].width", "0"),
+                                        ("device", "tpu")])
 def test_a_bad_setting_in_the_study_file_is_refused_naming_the_key_and_the_file(tmp_path, capsys, key, value):
     from adroit_learner_node.cli import main
 

@@ -68,8 +68,7 @@ class RealtimeSettings:
                     os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(self.priority))
                 self.applied.append(f"SCHED_FIFO {self.priority}")
             except PermissionError:
-                for tid in threads:  # none half-raised
-                    _quietly(os.sched_setscheduler, tid, os.SCHED_OTHER, os.sched_param(0))
+                normal_scheduler()  # none left half-raised
                 self.applied.append(f"normal scheduler (SCHED_FIFO {self.priority} not permitted: "
                                     "needs CAP_SYS_NICE or an rtprio limit)")
         if self.gc_mode == GC_BETWEEN_TICKS:
@@ -92,6 +91,12 @@ class RealtimeSettings:
 def _threads() -> list[int]:
     """The ids of this process's threads (Linux: /proc/self/task)."""
     return [int(p.name) for p in Path("/proc/self/task").iterdir()]
+
+
+def normal_scheduler() -> None:
+    """Every thread of this process back on the normal scheduler (SCHED_OTHER)."""
+    for tid in _threads():
+        _quietly(os.sched_setscheduler, tid, os.SCHED_OTHER, os.sched_param(0))
 
 
 def _quietly(call, *args) -> None:

@@ -55,6 +55,7 @@ import torch
 from adroit_msgs_py.layout import COMMAND_LIMIT, StateLayout
 from adroit_msgs_py.payloads import LinearGaussianPolicy, Sample
 from adroit_msgs_py.policy_payloads import SELECTORS, NeuralNetworkPolicy
+from adroit_learner_node.generalize.settings import DEVICES
 from adroit_policy_node.episode import OBS_TACTILE
 from adroit_policy_node.nn_policy import (
     MLPConfig,
@@ -72,8 +73,6 @@ MIN_INPUT_STD = 1e-6
 
 LR_SCHEDULES = ("constant", "cosine")
 """`DistillConfig.lr_schedule`: Adam's step size held, or decayed along a cosine to 0 over `max_epochs`."""
-DEVICES = ("auto", "cpu", "cuda")
-"""Where a network trains (`train`'s `device`): "auto" is a GPU when torch sees one, else the CPU."""
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,9 @@ NETWORKS: tuple[NetworkSpec, ...] = (
 NETWORK_SELECTORS = (SELECTOR_FULL_STATE, SELECTOR_PROPRIO_TOUCH, SELECTOR_PROPRIO)
 NETWORK_SAMPLES = ("successful", "all")
 """Which episodes of the local policies the networks learn from (`StudySettings.network_samples`)."""
+DEVICES = ("auto", "cpu", "cuda")
+"""Where the networks train (`StudySettings.device`, `distill.train`): "auto" is a GPU when torch
+sees one, else the CPU."""
 RESERVED_NAMES = ("nearest_neighbor", "best_local")
 """Policy names the report gives to other policies; no network may take them."""
 
@@ -105,6 +108,8 @@ class StudySettings:
         init_noise: initial-state noise of every trial, fraction of each variable's range.
         caveat_noise: the randomized initial state of the caveat study, the same way.
         networks: the networks to distill; max_epochs bounds their training.
+        device: where they train (`DEVICES`; "auto": a GPU when torch sees one). Each device is
+            deterministic for a seed; a GPU's networks differ from the CPU's by rounding.
         network_samples: "all" (every episode of every local policy, as the paper) or
             "successful" (those that pick the tube up; all if fewer than two do).
         seed: study seed (0 <= seed < 1000).
@@ -112,8 +117,6 @@ class StudySettings:
         workers: processes; resume: continue in an existing `out`.
         cluster: a Ray cluster's address whose tasks run the study's jobs (None: `workers` local
             processes); the results are the same.
-        device: where the networks train (`distill.DEVICES`; "auto": a GPU when torch sees one). Each
-            device is deterministic for a seed; a GPU's networks differ from the CPU's by rounding.
         config_file: the study file the settings were read from (None: built in code).
     """
 
@@ -144,12 +147,12 @@ class StudySettings:
     networks: tuple[NetworkSpec, ...] = NETWORKS
     max_epochs: int = 6
     network_samples: str = "all"
+    device: str = field(default="auto", compare=False)
     seed: int = 0
     videos: int = field(default=4, compare=False)
     workers: int = field(default_factory=default_workers, compare=False)
     resume: bool = field(default=False, compare=False)
     cluster: str | None = field(default=None, compare=False)
-    device: str = field(default="auto", compare=False)
     config_file: Path | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -184,15 +187,14 @@ class StudySettings:
                  "choose one (an ensemble keeps every training, selection keeps one); set the other to 1")
         _require(self.conditions * self.nn_samples >= 2, ("conditions", "nn_samples"),
                  "the validation split needs at least two training trajectories")
-        _require(self.device in ("auto", "cpu", "cuda"), "device",
-                 f"expected auto, cpu or cuda, got {self.device!r}")
+        _require(self.device in DEVICES, "device", f"expected one of {list(DEVICES)}, got {self.device!r}")
         self._check_networks()
 
     def _check_types(self) -> None:
         """Each setting of its type (a YAML file can hold anything); integers where floats go become floats."""
         for f in fields(self):
             value, kind = getattr(self, f.name), f.type
-            if f.name in ("out", "networks", "config_file", "cluster", "device"):
+            if f.name in ("out", "networks", "config_file", "cluster"):
                 continue
             if kind == "float" and isinstance(value, int) and not isinstance(value, bool):
                 object.__setattr__(self, f.name, float(value))
@@ -246,7 +248,7 @@ class StudySettings:
         return d
 
 
-RUNTIME_KEYS = ("out", "workers", "resume", "cluster", "device", "config_file")
+RUNTIME_KEYS = ("out", "workers", "resume", "cluster", "config_file")
 """`StudySettings` fields that belong to one invocation, not to the study file."""
 CONFIG_KEYS = tuple(f.name for f in fields(StudySettings) if f.name not in RUNTIME_KEYS)
 """The keys of a study file."""

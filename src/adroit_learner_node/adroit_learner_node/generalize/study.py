@@ -2,7 +2,7 @@
 
     adroit generalize --out DIR [--config STUDY.yaml] [--seed S] [--conditions N] [--span-deg D]
                       [--iterations K] [--samples N] [--trials M] [--workers W] [--cluster ADDRESS]
-                      [--device auto|cpu|cuda] [--no-video] [--resume]
+                      [--no-video] [--resume]
 
 The study file (`settings.DEFAULT_CONFIG` unless ``--config``) holds every setting; the options
 override the few that are varied most. `Study.run` runs the stages (`stages`) in a pool of
@@ -172,7 +172,6 @@ def measure_cell(settings: StudySettings, i: int, strategy=None, pool: tr.TrialP
 
 OPTIONS = {"seed": "--seed", "conditions": "--conditions", "span_deg": "--span-deg", "iterations": "--iterations",
            "samples": "--samples", "trials": "--trials", "workers": "--workers", "cluster": "--cluster",
-           "device": "--device",
            "videos": "--no-video",
            "out": "--out", "resume": "--resume"}
 """The settings that options give, by setting; every other setting is the study file's."""
@@ -200,8 +199,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cluster", default=None, metavar="ADDRESS",
                         help="run the study's jobs as tasks of the Ray cluster at ADDRESS (host:port; "
                              "default RAY_ADDRESS if set, else local processes)")
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto",
-                        help="where the networks train (default auto: a GPU when torch sees one)")
     parser.add_argument("--no-video", action="store_true", help="no rollout videos in the report")
     parser.add_argument("--resume", action="store_true", help="continue the study in --out")
 
@@ -212,7 +209,7 @@ def settings_from_args(args) -> StudySettings:
              if getattr(args, key) is not None}
     if args.no_video:
         given["videos"] = 0
-    runtime = {"out": args.out, "resume": bool(args.resume), "device": args.device}
+    runtime = {"out": args.out, "resume": bool(args.resume)}
     if args.workers is not None:
         runtime["workers"] = args.workers
     runtime["cluster"] = cluster_address(args.cluster)

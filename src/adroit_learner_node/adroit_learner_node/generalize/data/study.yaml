@@ -45,6 +45,9 @@ nn_ensemble: 3
 nn_time: true
 # Training epochs: the step size decays along a cosine over them (early stopping may end sooner).
 max_epochs: 6
+# Where the networks train: auto (a GPU when torch sees one), cpu or cuda. No result's meaning
+# depends on it; a GPU's networks differ from the CPU's by rounding.
+device: auto
 
 # Episode length in control steps (null: the demonstration's), and the initial-state noise of
 # every trial and of the caveat study (fractions of each variable's range).

@@ -3,6 +3,7 @@
     python bench/bench_rotation.py [--variants cw ccw] [--seeds 0 1 2 3 4] [--iterations 15] [--out DIR]
     python bench/bench_rotation.py --table [--objects tube rod ...] [--seeds 0] [--trials 5] [--out DIR]
     python bench/bench_rotation.py --fingers
+    python bench/bench_rotation.py --through-graph [--variants cw ccw cw-no-wrist] [--seeds 0]
 
 Each run is `studies.learn_job`: `LearningRun` on `make_task("rotation", V)` with the
 shipped rotation configuration (`task_config("rotation")`), 5 samples per iteration, σ = 2,
@@ -24,6 +25,12 @@ takes the fingers and thumb to `scenes.FINGERS_TURN_ANTICLOCKWISE` over 1.5 s an
 2.5 s, on each object (results/bench_rotation_fingers.txt): how far the object turned about the
 vertical, which fingers touched it, how far the wrist moved, and whether it stayed in the hand;
 the tube's start, middle and end frames go to docs/img/rotation_fingers.png.
+
+`--through-graph` learns each variant twice with the same seed: with `adroit learn rotation`
+through the lockstep ROS graph (a sim node and a controller node, one worker), and in
+process (as above). Per variant it prints the first iteration whose mean cost differs (none,
+when the graph gives the in-process result), the largest cost difference, and whether the
+returned policies are equal, bit for bit (results/bench_rotation_graph.txt).
 """
 
 from __future__ import annotations
@@ -142,6 +149,33 @@ def finger_turn(obj: str, frames: list | None = None) -> dict:
             "in_hand": bool(reading.obj_pos[2] > scenes.TABLE_HEIGHT_M + 0.2)}
 
 
+def through_graph(args, out: str) -> None:
+    import json
+    import subprocess
+
+    import numpy as np
+
+    print(f"{args.iterations} iterations x 5 samples, through the graph and in process, in {out}")
+    print("| variant | seed | iterations | first differing iteration | largest cost difference | "
+          "returned policies equal |")
+    print("|---|---|---|---|---|---|")
+    for variant in args.variants:
+        for seed in args.seeds:
+            graph = Path(out) / f"graph-{run_name(variant, 'tube', seed)}"
+            subprocess.run(["adroit", "learn", "rotation", "--variant", variant, "--iterations", str(args.iterations),
+                            "--seed", str(seed), "--workers", "1", "--no-video", "--out", str(graph), "--resume"],
+                           check=True, stdout=subprocess.DEVNULL)
+            learn(variant, seed, args.iterations, out)
+            process = Path(out) / run_name(variant, "tube", seed)
+            costs = [[json.loads(line)["cost_mean"] for line in (d / "metrics.jsonl").read_text().splitlines()]
+                     for d in (graph, process)]
+            differ = [i for i, (a, b) in enumerate(zip(*costs)) if a != b]
+            with np.load(graph / "policy.npz") as a, np.load(process / "policy.npz") as b:
+                same = a.files == b.files and all(np.array_equal(a[k], b[k]) for k in a.files)
+            print(f"| {variant} | {seed} | {len(costs[0])} | {differ[0] if differ else 'none'} | "
+                  f"{max(abs(x - y) for x, y in zip(*costs)):.3g} | {'yes' if same else 'no'} |", flush=True)
+
+
 def fingers() -> None:
     import numpy as np
     from PIL import Image
@@ -169,6 +203,8 @@ def main() -> None:
     parser.add_argument("--table", action="store_true", help="every variant on every object: the paper's table 2")
     parser.add_argument("--objects", nargs="+", default=None, help="--table: objects (default all)")
     parser.add_argument("--fingers", action="store_true", help="the fingers alone turn each object")
+    parser.add_argument("--through-graph", action="store_true",
+                        help="learn each variant through the ROS graph and in process; compare")
     parser.add_argument("--trials", type=int, default=5, help="--table: evaluation trials per returned policy")
     parser.add_argument("--out", default=None,
                         help="run directories (default: a temporary directory; runs already there are resumed)")
@@ -176,6 +212,11 @@ def main() -> None:
     if args.fingers:
         return fingers()
     out = args.out or tempfile.mkdtemp(prefix="bench_rotation_")
+    if args.through_graph:
+        if args.variants == parser.get_default("variants"):
+            args.variants = ["cw", "ccw", "cw-no-wrist"]
+        args.seeds = args.seeds or [0]
+        return through_graph(args, out)
     if args.table:
         from adroit_sim_node.scenes import OBJECTS
 
@@ -203,6 +244,7 @@ def main() -> None:
 
 if __name__ == "__main__":
     name = ("bench_rotation_table" if "--table" in sys.argv
-            else "bench_rotation_fingers" if "--fingers" in sys.argv else "bench_rotation")
+            else "bench_rotation_fingers" if "--fingers" in sys.argv
+            else "bench_rotation_graph" if "--through-graph" in sys.argv else "bench_rotation")
     with recorded(name):
         main()

@@ -7,6 +7,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from adroit_msgs_py import bundle, sensors
+from adroit_msgs_py.layout import HAND_OBJECT
+from adroit_msgs_py.state import assemble_state
 from adroit_msgs_py.payloads import LinearGaussianPolicy, Sample
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
@@ -94,10 +96,24 @@ def test_mocap_codecs_round_trip(stamp, pts, pos, lin, ang, quat):
     unit = quat / np.linalg.norm(quat)
     got_stamp, got_pos, got_quat = sensors.pose_from_msg(sensors.pose_to_msg(stamp, pos, unit))
     np.testing.assert_array_equal(got_pos, pos)
-    np.testing.assert_allclose(got_quat, unit, atol=1e-12)
+    np.testing.assert_array_equal(got_quat, unit)  # as sent: its one normalization is the state's
     _, got_lin, got_ang = sensors.twist_from_msg(sensors.twist_to_msg(stamp, lin, ang))
     np.testing.assert_array_equal(got_lin, lin)
     np.testing.assert_array_equal(got_ang, ang)
+
+
+@settings(max_examples=200, deadline=None)
+@given(quat=hnp.arrays(np.float64, 4, elements=st.floats(-1, 1)).filter(lambda q: np.linalg.norm(q) > 0.1))
+def test_state_from_a_decoded_pose_equals_the_state_from_the_reading(quat):
+    # A driver's quaternion is unit only to rounding. The controller builds its state from the
+    # decoded message, the in-process source from the reading itself: the two must agree to the
+    # last bit, or contact drives a graph run and its in-process twin apart.
+    unit = quat / np.linalg.norm(quat)
+    _, _, decoded = sensors.pose_from_msg(sensors.pose_to_msg(0, np.zeros(3), unit))
+    zeros = np.zeros(24), np.zeros(24), np.zeros(40)
+    def state(q):
+        return assemble_state(HAND_OBJECT, *zeros, np.zeros(3), q, np.zeros(3), np.zeros(3))
+    np.testing.assert_array_equal(state(decoded), state(unit))
 
 
 def test_mocap_codecs_refuse_malformed_input():

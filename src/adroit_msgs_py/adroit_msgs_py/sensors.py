@@ -216,7 +216,12 @@ def pose_to_msg(stamp_ns: int, position: np.ndarray, quat_wxyz: np.ndarray) -> P
 
 
 def pose_from_msg(msg: PoseStamped) -> tuple[int, np.ndarray, np.ndarray]:
-    """(stamp_ns, position (3,), quaternion w-x-y-z (4,)) from a PoseStamped."""
+    """(stamp_ns, position (3,), quaternion w-x-y-z (4,)) from a PoseStamped.
+
+    The quaternion is returned as sent, once its norm is checked: whoever uses it normalizes
+    it once (`geometry.quat_to_rotvec`), as a state built in process from the driver's reading
+    does. Normalizing here too would round it twice, and a state that differs from the
+    in-process one in its last bit drives contact apart over an episode."""
     _check_frame(msg.header.frame_id, names.MOCAP_OBJECT_POSE)
     p, o = msg.pose.position, msg.pose.orientation
     pos = finite_vector((p.x, p.y, p.z), f"{names.MOCAP_OBJECT_POSE}.position", 3)
@@ -224,7 +229,7 @@ def pose_from_msg(msg: PoseStamped) -> tuple[int, np.ndarray, np.ndarray]:
     norm = float(np.linalg.norm(quat))
     if abs(norm - 1.0) > 1e-3:
         raise ValueError(f"{names.MOCAP_OBJECT_POSE}.orientation: expected a unit quaternion, norm {norm}")
-    return from_time_msg(msg.header.stamp), pos, quat / norm
+    return from_time_msg(msg.header.stamp), pos, quat
 
 
 def twist_to_msg(stamp_ns: int, linear: np.ndarray, angular: np.ndarray) -> TwistStamped:

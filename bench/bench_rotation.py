@@ -20,11 +20,12 @@ its final angle error and drops, then `adroit evaluate`'s rollouts of the return
 object (`rotation.fingers_in_contact`) and how far the wrist moved (`rotation.wrist_travel`),
 and a count of the variant-object pairs whose last iteration has at least 4 of 5 successes.
 
-`--fingers` shows that the fingers alone turn the object: with the wrist locked, the joint servo
-takes the fingers and thumb to `scenes.FINGERS_TURN_ANTICLOCKWISE` over 1.5 s and holds it to
-2.5 s, on each object (results/bench_rotation_fingers.txt): how far the object turned about the
-vertical, which fingers touched it, how far the wrist moved, and whether it stayed in the hand;
-the tube's start, middle and end frames go to docs/img/rotation_fingers.png.
+`--fingers` shows that the fingers alone turn the object either way: with the wrist locked, the
+joint servo takes the fingers and thumb to `scenes.FINGERS_TURN_ANTICLOCKWISE` (then, from the
+start again, to `scenes.FINGERS_TURN_CLOCKWISE`) over 1.5 s and holds it to 2.5 s, on each
+object (results/bench_rotation_fingers.txt): how far the object turned about the vertical, which
+fingers touched it, how far the wrist moved, and whether it stayed in the hand; the tube's
+start, middle and end frames of the anticlockwise turn go to docs/img/rotation_fingers.png.
 
 `--through-graph` learns each variant twice with the same seed: with `adroit learn rotation`
 through the lockstep ROS graph (a sim node and a controller node, one worker), and in
@@ -102,7 +103,7 @@ def table(args, out: str) -> None:
     print(f"learned (last iteration >= 4 of 5 successes, no drop): {learned} of {len(jobs)}")
 
 
-def finger_turn(obj: str, frames: list | None = None) -> dict:
+def finger_turn(obj: str, posture, frames: list | None = None) -> dict:
     """The finger-only turn of `obj` (see the module docstring); appends rendered frames if given."""
     import math
 
@@ -133,7 +134,7 @@ def finger_turn(obj: str, frames: list | None = None) -> dict:
     servo = JointServo(tendon_jacobian(driver.hand.model))
     reading = driver.read()
     q0, yaw0, touched = reading.q.copy(), yaw(), set()
-    goal = np.array(scenes.FINGERS_TURN_ANTICLOCKWISE)
+    goal = np.array(posture)
     goal[:2] = q0[:2]
     for tick in range(50):
         if camera is not None and tick in (0, 25):
@@ -180,15 +181,18 @@ def fingers() -> None:
     import numpy as np
     from PIL import Image
 
-    from adroit_sim_node.scenes import OBJECTS
+    from adroit_sim_node import scenes
 
-    print("| object | turned about the vertical (deg) | fingers touching | wrist travel (rad) | in the hand |")
-    print("|---|---|---|---|---|")
-    for obj in OBJECTS:
-        frames: list | None = [] if obj == "tube" else None
-        r = finger_turn(obj, frames)
-        print(f"| {obj} | {r['turned_deg']:+.1f} | {' '.join(r['fingers'])} | {r['wrist_rad']:.4f} | "
-              f"{'yes' if r['in_hand'] else 'no'} |", flush=True)
+    print("| object | posture | turned about the vertical (deg) | fingers touching | wrist travel (rad) | "
+          "in the hand |")
+    print("|---|---|---|---|---|---|")
+    for obj in scenes.OBJECTS:
+        for name, posture in (("anticlockwise", scenes.FINGERS_TURN_ANTICLOCKWISE),
+                              ("clockwise", scenes.FINGERS_TURN_CLOCKWISE)):
+            frames: list | None = [] if obj == "tube" and name == "anticlockwise" else None
+            r = finger_turn(obj, posture, frames)
+            print(f"| {obj} | {name} | {r['turned_deg']:+.1f} | {' '.join(r['fingers'])} | {r['wrist_rad']:.4f} | "
+                  f"{'yes' if r['in_hand'] else 'no'} |", flush=True)
         if frames:
             path = Path(__file__).resolve().parents[1] / "docs" / "img" / "rotation_fingers.png"
             Image.fromarray(np.concatenate(frames, axis=1)).save(path)

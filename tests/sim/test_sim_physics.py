@@ -126,10 +126,13 @@ def tube_yaw_deg(driver) -> float:
     return float(np.degrees(np.arctan2(axis[1], axis[0])))
 
 
-def test_the_fingers_alone_turn_the_tube_by_tens_of_degrees():
+@pytest.mark.parametrize("posture, at_least_deg", [(scenes.FINGERS_TURN_ANTICLOCKWISE, 45.0),
+                                                   (scenes.FINGERS_TURN_CLOCKWISE, -30.0)],
+                         ids=["anticlockwise", "clockwise"])
+def test_the_fingers_alone_turn_the_tube_by_tens_of_degrees(posture, at_least_deg):
     """With the wrist locked in the model, the joint servo (equation 2) taking the fingers and thumb
-    to a posture over 1.5 s turns the tube about the vertical by more than 45 degrees (67 measured),
-    keeps it in the hand, and touches it with several fingers."""
+    to a posture over 1.5 s turns the tube about the vertical by tens of degrees, either way (67
+    and -41 measured), keeps it in the hand, and touches it with several fingers."""
     from adroit_msgs_py.layout import TOUCH_SITE_NAMES, WRIST_JOINTS
     from adroit_sim_node.joint_servo import JointServo
     from adroit_sim_node.model import tendon_jacobian
@@ -141,7 +144,7 @@ def test_the_fingers_alone_turn_the_tube_by_tens_of_degrees():
     servo = JointServo(tendon_jacobian(driver.hand.model))
     reading = driver.read()
     q0, yaw0, touched = reading.q.copy(), tube_yaw_deg(driver), set()
-    goal = np.array(scenes.FINGERS_TURN_ANTICLOCKWISE)
+    goal = np.array(posture)
     goal[:2] = q0[:2]
     for tick in range(50):  # 2.5 s at 20 Hz
         target = q0 + min(tick / 30, 1.0) * (goal - q0)
@@ -150,7 +153,7 @@ def test_the_fingers_alone_turn_the_tube_by_tens_of_degrees():
         reading = driver.read()
         touched |= {TOUCH_SITE_NAMES[i][4:6] for i in np.flatnonzero(reading.touch_n > 0.1)} - {"pa"}
     turned = (tube_yaw_deg(driver) - yaw0 + 90.0) % 180.0 - 90.0  # a tube's axis has no front
-    assert turned > 45.0, turned
+    assert turned * np.sign(at_least_deg) > abs(at_least_deg), turned
     assert np.max(np.abs(reading.q[:2] - q0[:2])) < 0.02  # the wrist did not help
     assert tube_pose(driver)[0][2] > scenes.TABLE_HEIGHT_M + 0.2  # still in the hand
     assert len(touched) >= 2, touched

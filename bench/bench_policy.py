@@ -160,10 +160,10 @@ def report_realtime(ok, summary, joint_times, command_times, status, sync) -> No
     print(f"  node's realtime settings: {status.get('realtime')}")
 
 
-def lockstep_graph_episodes(ticks: int, episodes: int, mode: str = "as started") -> tuple[list[float], dict]:
+def lockstep_graph_episodes(ticks: int, episodes: int, mode: str = "as started") -> tuple[list[float], dict, dict]:
     """Lockstep rotation episodes (a random linear-Gaussian policy) through a real sim node and
     controller node, with the realtime.* parameters of `REALTIME_MODES[mode]`: each episode's
-    wall time, s, and the controller's last /diagnostics status."""
+    wall time, s, and the controller's and the sim's last /diagnostics status."""
     sim_settings, policy_settings = REALTIME_MODES[mode]
     from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64MultiArray
@@ -188,16 +188,17 @@ def lockstep_graph_episodes(ticks: int, episodes: int, mode: str = "as started")
             walls.append(summary["wall_s"])
         time.sleep(1.5)
         status = node_status(ros, diagnostics)
+        sim_status = latest_status(diagnostics, "/adroit/sim: hand driver")
     finally:
         ros.close()
         for p in procs:
             p.stop()
-    return walls, status
+    return walls, status, sim_status
 
 
 def bench_lockstep_graph(ticks: int = 100, episodes: int = 5, mode: str = "as started") -> None:
     with measuring_priority(REALTIME_MODES[mode][1].get(realtime.PARAM_PRIORITY, 0)):
-        walls, status = lockstep_graph_episodes(ticks, episodes, mode)
+        walls, status, _ = lockstep_graph_episodes(ticks, episodes, mode)
     wall = float(np.median(walls))
     print(f"lockstep graph (rotation, dx=100, du=40, T={ticks}), realtime settings {mode}: {ticks / wall:.0f} ticks/s, "
           f"episode {wall:.3f} s = {ticks * 0.05 / wall:.1f}x real time (median of {episodes})")

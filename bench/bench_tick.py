@@ -13,9 +13,12 @@ A lockstep tick of the rotation scene (dx = 100, du = 40) is, in order:
 
 Each part runs alone in this process, `--ticks` times, and prints its median. Then a real sim
 node and controller node (two processes, Fast DDS) run `--episodes` lockstep episodes, and the
-whole tick's median is printed beside the sum of the parts: the rest is DDS transport, the
-executors' wake-ups and the nodes' own bookkeeping. The ratio of everything but physics to
-physics is the figure to bring below 1. Figures only; nothing is asserted.
+whole tick is printed beside the sum of the parts: the rest is DDS transport, the executors'
+wake-ups and the nodes' own bookkeeping. The figure to bring below 1 is the ratio of everything
+but physics to physics, both measured in the graph's own ticks: the sim node counts the time
+its driver spends stepping (`physics_s` on its /diagnostics), so the machine's speed, which
+drifts between one measurement and the next on shared cores, cancels out. Figures only;
+nothing is asserted.
 
 Run: source env.sh && python bench/bench_tick.py [--ticks 2000] [--episodes 5]
 """
@@ -111,12 +114,14 @@ def parts(n: int) -> dict[str, float]:
     return out
 
 
-def graph_tick(ticks: int, episodes: int) -> float:
-    """Median ms per tick of lockstep episodes through a real sim and controller node."""
+def graph_tick(ticks: int, episodes: int) -> tuple[float, float]:
+    """Mean ms per tick of lockstep episodes through a real sim and controller node, and the mean
+    ms of those ticks that the sim's driver spent stepping."""
     from bench_policy import lockstep_graph_episodes
 
-    walls, _ = lockstep_graph_episodes(ticks, episodes)
-    return 1e3 * statistics.median(walls) / ticks
+    walls, _, sim = lockstep_graph_episodes(ticks, episodes)
+    n = ticks * len(walls)
+    return 1e3 * sum(walls) / n, 1e3 * float(sim["physics_s"]) / n
 
 
 def main() -> None:
@@ -125,16 +130,16 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=5, help="lockstep episodes of 100 ticks through the graph")
     args = parser.parse_args()
     timed = parts(args.ticks)
-    whole = graph_tick(100, args.episodes)
-    physics = timed["1. physics (25 steps)"]
+    whole, physics = graph_tick(100, args.episodes)
     print(f"lockstep tick of the rotation scene (dx=100, du=40): median ms per tick, {args.ticks} calls per part")
     for name, ms in timed.items():
         print(f"  {name:<46} {ms:7.3f} ms  {100 * ms / whole:5.1f} %")
     rest = whole - sum(timed.values())
     print(f"  {'8. the rest: DDS, executors, node bookkeeping':<46} {rest:7.3f} ms  {100 * rest / whole:5.1f} %")
     print(f"  {'whole tick through the graph (2 processes)':<46} {whole:7.3f} ms  100.0 %")
+    print(f"  {'of which the sim node stepping its driver':<46} {physics:7.3f} ms  {100 * physics / whole:5.1f} %")
     print(f"ROS overhead per frame / physics per frame: {(whole - physics) / physics:.2f} "
-          f"(everything but part 1, over part 1; target < 1)")
+          f"(the graph's ticks less their physics, over their physics; target < 1)")
 
 
 if __name__ == "__main__":

@@ -68,3 +68,36 @@ def test_hand_info_deactivates_a_touch_policy_and_samples_leave_out_missing_sens
     finally:
         ros.close()
         proc.stop()
+
+
+def test_a_sensor_publisher_the_controller_cannot_receive_for_its_qos_is_named_on_diagnostics():
+    """The frame path's subscriptions have no QoS event handlers (they cost a sixth of a lockstep
+    tick): a best-effort joint_states publisher, which a lockstep controller's reliable
+    subscription never matches, is reported on /diagnostics from the graph, by topic and node."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    domain = module_domain_id()
+    proc = NodeProcess("adroit_policy_node", "policy", domain, params={
+        names.PARAM_TIMING: "lockstep", names.PARAM_STATE_LAYOUT: "hand", "diagnostics_period_s": 0.2})
+    ros = rosgraph.TestNode(domain, name="best_effort_driver")
+    try:
+        diagnostics = ros.collect(DiagnosticArray, names.DIAGNOSTICS, qos.DIAGNOSTICS)
+        assert wait_for(lambda: newest(diagnostics) is not None, 20), proc.log()
+        assert "incompatible QoS" not in newest(diagnostics).message
+        ros.node.create_publisher(JointState, names.JOINT_STATES,
+                                  QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+        def reported() -> bool:
+            status = newest(diagnostics)
+            return status is not None and "incompatible QoS" in status.message
+
+        assert wait_for(reported, 20), proc.log()
+        status = newest(diagnostics)
+        assert status.level == DiagnosticStatus.ERROR
+        assert "/adroit/joint_states from /adroit/best_effort_driver" in status.message, status.message
+        assert status.message.endswith("best_effort_driver: Best effort publisher and reliable subscription"), \
+            status.message
+    finally:
+        ros.close()
+        proc.stop()

@@ -177,10 +177,15 @@ def test_reset_publishes_frame_zero_with_one_stamp_names_and_units(lockstep):
 
 def test_each_command_advances_exactly_one_control_period(lockstep):
     stamp = lockstep.reset()
+    before = lockstep.counters()
     for k in range(1, 4):
         lockstep.send(np.zeros(40))
         assert lockstep.wait_frame(stamp + k * PERIOD_NS), f"no frame {k}"
     assert any(from_time_msg(c.clock) == stamp + 3 * PERIOD_NS for c in lockstep.clock)
+    # The steps are counted, and the time the driver spent taking them (bench_tick's physics).
+    steps, physics = int(before.get("steps", 0)) + 75, float(before.get("physics_s", 0))
+    assert wait_for(lambda: int(lockstep.counters().get("steps", -1)) >= steps
+                    and float(lockstep.counters()["physics_s"]) > physics, 10), lockstep.counters()
 
 
 def test_bad_commands_are_rejected_without_advancing_time(lockstep):

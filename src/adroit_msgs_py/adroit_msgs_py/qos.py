@@ -6,12 +6,37 @@ replaced by the next one; lockstep, samples and policies need every message
 (`LOCKSTEP`, `SAMPLES`, `POLICY`).
 """
 
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
+    QoSCompatibility,
     QoSProfile,
     ReliabilityPolicy,
+    qos_check_compatible,
 )
+
+FRAME_PATH_PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+FRAME_PATH_SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
+"""Event callbacks of the publishers and subscriptions every frame crosses (the sim's sensor
+streams, /clock and its command subscription; the controller's sensor subscriptions and its
+command publisher): none. rclpy gives each publisher and subscription default handlers of
+incompatible-QoS and incompatible-type events, and the executor adds each handler to its wait
+set again at every wake-up: on the frame path they cost about a sixth of a lockstep tick
+(docs/benchmarks.md). A stream the controller cannot receive for its QoS is reported on its
+/diagnostics instead (`incompatible_publishers`)."""
+
+
+def incompatible_publishers(node, topic: str, requested: QoSProfile) -> list[str]:
+    """One line per publisher of `topic` whose QoS cannot reach a subscription with `requested`:
+    its node and rclpy's reason."""
+    found = []
+    for info in node.get_publishers_info_by_topic(topic):
+        check = qos_check_compatible(info.qos_profile, requested)
+        if check[0] == QoSCompatibility.ERROR:
+            reason = check[1].strip().removeprefix("ERROR:").strip().rstrip(";")  # rcl's "ERROR: ...;"
+            found.append(f"{topic} from {info.node_namespace.rstrip('/')}/{info.node_name}: {reason}")
+    return found
 
 SENSOR_PUB = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

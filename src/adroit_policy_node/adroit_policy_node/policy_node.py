@@ -230,14 +230,16 @@ class PolicyNode(AdroitNode):
 
     def _wire(self) -> None:
         misc_group = MutuallyExclusiveCallbackGroup()
-        sensor_qos = qos.LOCKSTEP if self.timing == names.TIMING_LOCKSTEP else qos.SENSOR_SUB
+        self._sensor_qos = qos.LOCKSTEP if self.timing == names.TIMING_LOCKSTEP else qos.SENSOR_SUB
         for stream in self._session.streams:
             msg_type, decode = STREAM_DECODERS[stream]
             # One group per stream: each topic stays in order, and a busy stream cannot starve
             # the others (rclpy's executor offers a shared group's first ready subscription first).
-            self.create_subscription(msg_type, stream, self._sensor_callback(stream, decode), sensor_qos,
-                                     callback_group=MutuallyExclusiveCallbackGroup())
-        self._commands = self.create_publisher(Float64MultiArray, names.VALVE_COMMANDS, qos.COMMAND)
+            self.create_subscription(msg_type, stream, self._sensor_callback(stream, decode), self._sensor_qos,
+                                     callback_group=MutuallyExclusiveCallbackGroup(),
+                                     event_callbacks=qos.FRAME_PATH_SUB_EVENTS)
+        self._commands = self.create_publisher(Float64MultiArray, names.VALVE_COMMANDS, qos.COMMAND,
+                                               event_callbacks=qos.FRAME_PATH_PUB_EVENTS)
         self._samples = self.create_publisher(Float64MultiArray, names.SAMPLES, qos.SAMPLES)
         self._diagnostics = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.DIAGNOSTICS)
         self._active_policy = self.create_publisher(Float64MultiArray, names.ACTIVE_POLICY, qos.POLICY)
@@ -378,7 +380,13 @@ class PolicyNode(AdroitNode):
 
     # ------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:
+        # The sensor subscriptions have no QoS event handlers (qos.FRAME_PATH_SUB_EVENTS): a
+        # publisher they cannot match is found here, from the graph, once per report.
+        unmatched = [line for stream in self._session.streams
+                     for line in qos.incompatible_publishers(self, self.resolve_topic_name(stream), self._sensor_qos)]
         with self._lock:
+            self._session.health.condition("qos", LEVEL_ERROR, "incompatible QoS: " + "; ".join(unmatched)
+                                           if unmatched else None)
             status = self._session.status()
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()

@@ -53,16 +53,18 @@ class FramePublisher:
 
     def __init__(self, node, caps: Capabilities, has_object: bool, lockstep: bool):
         profile = qos.LOCKSTEP if lockstep else qos.SENSOR_PUB
-        self.joints = node.create_publisher(JointState, names.JOINT_STATES, profile)
-        self._cylinders = node.create_publisher(JointState, names.CYLINDER_STATES, profile)
-        self._tactile = (node.create_publisher(JointState, names.TACTILE_STATES, profile)
-                         if SENSOR_TOUCH in caps.measures else None)
+
+        def publisher(msg_type, topic, qos_profile=profile):
+            return node.create_publisher(msg_type, topic, qos_profile, event_callbacks=qos.FRAME_PATH_PUB_EVENTS)
+
+        self.joints = publisher(JointState, names.JOINT_STATES)
+        self._cylinders = publisher(JointState, names.CYLINDER_STATES)
+        self._tactile = publisher(JointState, names.TACTILE_STATES) if SENSOR_TOUCH in caps.measures else None
         self._mocap = None
         if has_object and SENSOR_OBJECT_POSE in caps.measures:
-            self._mocap = (node.create_publisher(PoseArray, names.MOCAP_MARKERS, profile),
-                           node.create_publisher(PoseStamped, names.MOCAP_OBJECT_POSE, profile),
-                           node.create_publisher(TwistStamped, names.MOCAP_OBJECT_TWIST, profile))
-        self._clock = node.create_publisher(Clock, names.CLOCK, qos.CLOCK) if lockstep else None
+            self._mocap = (publisher(PoseArray, names.MOCAP_MARKERS), publisher(PoseStamped, names.MOCAP_OBJECT_POSE),
+                           publisher(TwistStamped, names.MOCAP_OBJECT_TWIST))
+        self._clock = publisher(Clock, names.CLOCK, qos.CLOCK) if lockstep else None
         self._by_topic = {names.CLOCK: self._clock, names.JOINT_STATES: self.joints,
                           names.CYLINDER_STATES: self._cylinders, names.TACTILE_STATES: self._tactile}
         if self._mocap is not None:

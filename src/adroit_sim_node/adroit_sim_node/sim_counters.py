@@ -22,3 +22,5 @@ class Counters:
     realtime_overruns: int = 0
     vent_failures: int = 0
     repeated_readings: int = 0
+    physics_s: float = 0.0
+    """Wall time spent in the driver's `step`, s: a tick's physics, beside the node's other work."""

@@ -146,7 +146,8 @@ class SimNode(AdroitNode):
         hw = MutuallyExclusiveCallbackGroup()
         self._reentrant = ReentrantCallbackGroup()
         self.create_subscription(Float64MultiArray, names.VALVE_COMMANDS, self._on_command,
-                                 qos.LOCKSTEP if self.lockstep else qos.COMMAND, callback_group=hw)
+                                 qos.LOCKSTEP if self.lockstep else qos.COMMAND, callback_group=hw,
+                                 event_callbacks=qos.FRAME_PATH_SUB_EVENTS)
         # Reentrant: a reset awaits the driver (or the homing) while frames and diagnostics go on.
         self.create_service(Trigger, names.RESET, self._on_reset, callback_group=self._reentrant)
         if not self.lockstep:
@@ -183,7 +184,9 @@ class SimNode(AdroitNode):
     def _advance(self, n: int) -> None:
         """Step the driver; on instability reset it to the initial state (reported by the caller)."""
         try:
+            started = time.perf_counter()
             self.driver.step(n)
+            self.counters.physics_s += time.perf_counter() - started
             self.counters.steps += n
         except SimulationUnstable as exc:
             self.counters.instability_resets += 1

@@ -162,6 +162,7 @@ class PolicyNode(AdroitNode):
             raise ParameterRefused(names.PARAM_STATE_LAYOUT, str(err)) from None
         # Reentrant: closing an episode publishes diagnostics, which read the same state.
         self._lock = threading.RLock()
+        self._draining = False
         schedule = None
         if self.timing == names.TIMING_REALTIME and self.get_parameter(PARAM_SYNC_TO_FRAMES).value:
             schedule = FrameSyncedSchedule(1.0 / self.get_parameter(names.PARAM_RATE_HZ).value)
@@ -231,13 +232,15 @@ class PolicyNode(AdroitNode):
     def _wire(self) -> None:
         misc_group = MutuallyExclusiveCallbackGroup()
         self._sensor_qos = qos.LOCKSTEP if self.timing == names.TIMING_LOCKSTEP else qos.SENSOR_SUB
+        self._sensor_subs: list[tuple[str, object]] = []
         for stream in self._session.streams:
             msg_type, decode = STREAM_DECODERS[stream]
             # One group per stream: each topic stays in order, and a busy stream cannot starve
             # the others (rclpy's executor offers a shared group's first ready subscription first).
-            self.create_subscription(msg_type, stream, self._sensor_callback(stream, decode), self._sensor_qos,
-                                     callback_group=MutuallyExclusiveCallbackGroup(),
-                                     event_callbacks=qos.FRAME_PATH_SUB_EVENTS)
+            sub = self.create_subscription(msg_type, stream, self._sensor_callback(stream, decode), self._sensor_qos,
+                                           callback_group=MutuallyExclusiveCallbackGroup(),
+                                           event_callbacks=qos.FRAME_PATH_SUB_EVENTS)
+            self._sensor_subs.append((stream, sub))
         self._commands = self.create_publisher(Float64MultiArray, names.VALVE_COMMANDS, qos.COMMAND,
                                                event_callbacks=qos.FRAME_PATH_PUB_EVENTS)
         self._samples = self.create_publisher(Float64MultiArray, names.SAMPLES, qos.SAMPLES)
@@ -332,7 +335,27 @@ class PolicyNode(AdroitNode):
                 return
             with self._lock:
                 self._session.on_message(stream, stamp_ns, values, received_s)
+            if self.timing == names.TIMING_LOCKSTEP and not self._draining:
+                self._drain_sensor_streams()
         return callback
+
+    def _drain_sensor_streams(self) -> None:
+        """Lockstep: take every sensor message already delivered, whatever its stream, now.
+
+        The sim publishes a frame's messages one after another, and rclpy's executor wakes up
+        for the first: without this, each of the others costs another wake-up, whose wait set
+        rclpy builds again in Python (in interleaved lockstep episodes, everything but physics
+        went from 1.9x to 1.6x physics). The take is the executor's own
+        (`Subscription.handle.take_message`); a message taken here is not delivered again, and
+        each stream's messages are still handled in order."""
+        self._draining = True
+        try:
+            for _, sub in self._sensor_subs:
+                with sub.handle:
+                    while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                        sub.callback(taken[0])
+        finally:
+            self._draining = False
 
     def _lockstep_watchdog(self) -> None:
         timeout = self.get_parameter(PARAM_FRAME_TIMEOUT).value

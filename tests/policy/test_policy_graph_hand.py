@@ -71,8 +71,8 @@ def test_hand_info_deactivates_a_touch_policy_and_samples_leave_out_missing_sens
 
 
 def test_a_sensor_publisher_the_controller_cannot_receive_for_its_qos_is_named_on_diagnostics():
-    """The frame path's subscriptions have no QoS event handlers (they cost a sixth of a lockstep
-    tick): a best-effort joint_states publisher, which a lockstep controller's reliable
+    """The frame path's subscriptions have no QoS event handlers (each costs wait-set work at
+    every wake-up): a best-effort joint_states publisher, which a lockstep controller's reliable
     subscription never matches, is reported on /diagnostics from the graph, by topic and node."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState

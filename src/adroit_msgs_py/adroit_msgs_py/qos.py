@@ -22,9 +22,9 @@ FRAME_PATH_SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 streams, /clock and its command subscription; the controller's sensor subscriptions and its
 command publisher): none. rclpy gives each publisher and subscription default handlers of
 incompatible-QoS and incompatible-type events, and the executor adds each handler to its wait
-set again at every wake-up: on the frame path they cost about a sixth of a lockstep tick
-(docs/benchmarks.md). A stream the controller cannot receive for its QoS is reported on its
-/diagnostics instead (`incompatible_publishers`)."""
+set again, in Python, at every wake-up: on the frame path they made a lockstep tick about a
+fifth longer (interleaved episodes with and without them). A stream the controller cannot
+receive for its QoS is reported on its /diagnostics instead (`incompatible_publishers`)."""
 
 
 def incompatible_publishers(node, topic: str, requested: QoSProfile) -> list[str]:

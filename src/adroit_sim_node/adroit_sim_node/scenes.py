@@ -169,9 +169,9 @@ FINGERS_TURN_CLOCKWISE = (0.0, 0.0, -0.17, 1.3, 0.0, 0.0, 0.04, 0.25, 0.18, 0.23
                           0.44, 0.75, 0.29, 0.0, -0.65, 0.08, 0.03, 0.52, 0.0)
 """The same for a clockwise turn: the first finger's proximal phalanx rises steeply with its
 other joints straight, the middle and ring fingers open, the little finger spreads and the
-thumb swings away, and the object pivots the other way. Found by
-a hill-climbing search over joint targets from the best of a random one, scoring each posture
-by the smallest turn of three sensor-noise seeds."""
+thumb swings away, and the object pivots the other way. Found by a hill-climbing search over
+joint targets from the best of a random one, scoring each posture by the smallest turn over
+three sensor-noise seeds."""
 
 
 @dataclass(frozen=True)

@@ -295,6 +295,7 @@ def main() -> None:
                 proc.kill()
                 proc.wait()
 
+
 if __name__ == "__main__":
     with recorded("bench_policy"):
         main()

@@ -151,10 +151,11 @@ def finger_turn(obj: str, posture, frames: list | None = None) -> dict:
 
 
 def through_graph(args, out: str) -> None:
-    import json
     import subprocess
 
     import numpy as np
+
+    from adroit_learner_node.outputs import MetricsLog
 
     print(f"{args.iterations} iterations x 5 samples, through the graph and in process, in {out}")
     print("| variant | seed | iterations | first differing iteration | largest cost difference | "
@@ -168,8 +169,7 @@ def through_graph(args, out: str) -> None:
                            check=True, stdout=subprocess.DEVNULL)
             learn(variant, seed, args.iterations, out)
             process = Path(out) / run_name(variant, "tube", seed)
-            costs = [[json.loads(line)["cost_mean"] for line in (d / "metrics.jsonl").read_text().splitlines()]
-                     for d in (graph, process)]
+            costs = [[row["cost_mean"] for row in MetricsLog(d / "metrics.jsonl").read()] for d in (graph, process)]
             differ = [i for i, (a, b) in enumerate(zip(*costs)) if a != b]
             with np.load(graph / "policy.npz") as a, np.load(process / "policy.npz") as b:
                 same = a.files == b.files and all(np.array_equal(a[k], b[k]) for k in a.files)

@@ -232,7 +232,7 @@ class PolicyNode(AdroitNode):
     def _wire(self) -> None:
         misc_group = MutuallyExclusiveCallbackGroup()
         self._sensor_qos = qos.LOCKSTEP if self.timing == names.TIMING_LOCKSTEP else qos.SENSOR_SUB
-        self._sensor_subs: list[tuple[str, object]] = []
+        self._sensor_subs = []  # drained together in lockstep (`_drain_sensor_streams`)
         for stream in self._session.streams:
             msg_type, decode = STREAM_DECODERS[stream]
             # One group per stream: each topic stays in order, and a busy stream cannot starve
@@ -240,7 +240,7 @@ class PolicyNode(AdroitNode):
             sub = self.create_subscription(msg_type, stream, self._sensor_callback(stream, decode), self._sensor_qos,
                                            callback_group=MutuallyExclusiveCallbackGroup(),
                                            event_callbacks=qos.FRAME_PATH_SUB_EVENTS)
-            self._sensor_subs.append((stream, sub))
+            self._sensor_subs.append(sub)
         self._commands = self.create_publisher(Float64MultiArray, names.VALVE_COMMANDS, qos.COMMAND,
                                                event_callbacks=qos.FRAME_PATH_PUB_EVENTS)
         self._samples = self.create_publisher(Float64MultiArray, names.SAMPLES, qos.SAMPLES)
@@ -350,7 +350,7 @@ class PolicyNode(AdroitNode):
         each stream's messages are still handled in order."""
         self._draining = True
         try:
-            for _, sub in self._sensor_subs:
+            for sub in self._sensor_subs:
                 with sub.handle:
                     while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
                         sub.callback(taken[0])
